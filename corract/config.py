@@ -1,0 +1,225 @@
+"""params.yaml -> typed, validated dataclasses.
+
+params.yaml holds the defaults at the top level and, under `profiles:`, the overrides of each
+profile (smoke / cpu / paper). `load_params()` deep-merges the chosen profile over the defaults and
+builds the sections below; every unknown key or bad value is a `ConfigError` naming the file and
+the dotted key.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from corract.schema import ConfigError, build, deep_merge
+from sim.config import CAMERA_NAMES, SimConfig
+
+PROFILES = ("smoke", "cpu", "paper")
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_PARAMS = REPO_ROOT / "params.yaml"
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Demonstrations, the Zarr store and the frame-pair cache."""
+
+    train_scenario: str = "standard"
+    episodes: int = 50
+    workers: int = 2
+    keep_failed: bool = False
+    image_height: int = 96  # training resolution (frames are resized in the pairs stage)
+    image_width: int = 128
+    correlation_camera: str = "global_front"
+    pair_gap: int = 1  # I_t is paired with I_{t-gap} (paper: consecutive frames)
+    chunk_size: int = 20  # k, the action chunk length served with every sample
+    std_min: float = 0.01  # normalisation std is clipped from below, as ACT does
+    val_fraction: float = 0.1
+    in_memory: Literal["auto", "always", "never"] = "auto"
+    in_memory_max_gb: float = 4.0
+    loader_workers: int = 1
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ValueError("episodes must be at least 1")
+        if self.workers < 1:
+            raise ValueError("workers must be at least 1")
+        if self.correlation_camera not in CAMERA_NAMES:
+            raise ValueError(f"correlation_camera must be one of {CAMERA_NAMES}")
+        if self.pair_gap < 1:
+            raise ValueError("pair_gap must be at least 1")
+        if self.chunk_size < 1:
+            raise ValueError("chunk_size must be at least 1")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise ValueError("val_fraction must be in [0, 1)")
+        if self.image_height < 16 or self.image_width < 16:
+            raise ValueError("image_height and image_width must be at least 16")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimisation and Lightning trainer settings shared by every policy."""
+
+    epochs: int = 20
+    max_steps: int = -1  # -1: no step limit
+    batch_size: int = 16
+    lr: float = 1e-4
+    lr_backbone: float = 1e-5
+    weight_decay: float = 1e-4
+    grad_clip: float = 10.0
+    accelerator: str = "cpu"
+    devices: int = 1
+    strategy: str = "auto"  # "ddp" on a multi-GPU node; launch with torchrun/srun
+    precision: str = "32-true"
+    limit_val_batches: float = 1.0
+    log_every_n_steps: int = 10
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1:
+            raise ValueError("epochs must be at least 1")
+        if self.batch_size < 1:
+            raise ValueError("batch_size must be at least 1")
+        if self.lr <= 0 or self.lr_backbone < 0:
+            raise ValueError("lr must be positive and lr_backbone non-negative")
+
+
+@dataclass(frozen=True)
+class InferenceConfig:
+    """How a trained policy acts: temporal aggregation of overlapping chunks."""
+
+    temporal_agg: bool = True
+    agg_k: float = 0.01
+    # "paper": w_i = exp(-k i) with i = 0 the most recent prediction (the paper's wording);
+    # "act": i = 0 the oldest prediction (original ACT code).
+    agg_convention: Literal["paper", "act"] = "paper"
+    # without aggregation: run this many actions of each chunk before querying again
+    n_action_steps: int = 1
+
+    def __post_init__(self) -> None:
+        if self.agg_k < 0:
+            raise ValueError("agg_k must be non-negative")
+        if self.n_action_steps < 1:
+            raise ValueError("n_action_steps must be at least 1")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Closed-loop evaluation."""
+
+    episodes: int = 20
+    scenarios: list[str] = field(
+        default_factory=lambda: [
+            "standard",
+            "low_light",
+            "camera_occlusion",
+            "target_occlusion",
+            "target_maneuver",
+        ]
+    )
+    seed_offset: int = 100_000  # evaluation seeds never overlap the training seeds
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ValueError("episodes must be at least 1")
+
+
+@dataclass(frozen=True)
+class PathsConfig:
+    """Where each stage reads and writes, relative to the repository root."""
+
+    episodes_dir: str = "data/episodes"
+    store: str = "data/episodes.zarr"
+    pairs: str = "data/pairs.zarr"
+    models_dir: str = "models"
+    eval_dir: str = "results/eval"
+    report_dir: str = "results/report"
+    bench_dir: str = "results/bench"
+    mlflow_db: str = "mlflow.db"
+
+
+@dataclass(frozen=True)
+class Params:
+    profile: str
+    seed: int
+    sim: SimConfig
+    data: DataConfig
+    policy: dict[str, Any]  # name -> that policy's typed config (see corract.policies)
+    train: TrainConfig
+    inference: InferenceConfig
+    eval: EvalConfig
+    paths: PathsConfig
+    source: str = ""  # the file these came from
+
+    def policy_config(self, name: str) -> Any:
+        if name not in self.policy:
+            raise ConfigError(
+                f"{self.source}: policy.{name}: no such policy; known: {sorted(self.policy)}"
+            )
+        return self.policy[name]
+
+
+_SECTIONS = {
+    "sim": SimConfig,
+    "data": DataConfig,
+    "train": TrainConfig,
+    "inference": InferenceConfig,
+    "eval": EvalConfig,
+    "paths": PathsConfig,
+}
+
+
+def resolve(raw: dict[str, Any], profile: str | None = None, source: str = "params") -> Params:
+    """Apply a profile to the raw mapping and build `Params`."""
+    from corract.policies.registry import policy_config_cls, registered_policies
+
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{source}: expected a mapping at the top level")
+    allowed = {"profile", "seed", "profiles", "policy", *_SECTIONS}
+    unknown = sorted(set(raw) - allowed)
+    if unknown:
+        raise ConfigError(f"{source}: unknown top-level key(s) {unknown}; known: {sorted(allowed)}")
+    profile = profile or os.environ.get("CORRACT_PROFILE") or raw.get("profile", "cpu")
+    if profile not in PROFILES:
+        raise ConfigError(f"{source}: profile: expected one of {PROFILES}, got {profile!r}")
+    profiles = raw.get("profiles") or {}
+    if not isinstance(profiles, dict) or set(profiles) - set(PROFILES):
+        raise ConfigError(f"{source}: profiles: keys must be among {PROFILES}")
+    merged = deep_merge({k: v for k, v in raw.items() if k != "profiles"}, profiles.get(profile) or {})
+
+    seed = merged.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"{source}: seed: expected a non-negative integer, got {seed!r}")
+    try:
+        sections = {name: build(cls, merged.get(name), name) for name, cls in _SECTIONS.items()}
+        policy_raw = merged.get("policy") or {}
+        if not isinstance(policy_raw, dict):
+            raise ConfigError("policy: expected a mapping of policy name -> settings")
+        known = registered_policies()
+        bad = sorted(set(policy_raw) - set(known))
+        if bad:
+            raise ConfigError(f"policy: unknown polic(ies) {bad}; registered: {known}")
+        policy = {
+            name: build(policy_config_cls(name), policy_raw.get(name), f"policy.{name}")
+            for name in known
+        }
+    except ConfigError as err:
+        raise ConfigError(f"{source}: {err}") from None
+    return Params(profile=profile, seed=seed, policy=policy, source=source, **sections)
+
+
+def load_params(path: str | os.PathLike | None = None, profile: str | None = None) -> Params:
+    """Load params.yaml (default: the repository's) with `profile` (default: the file's choice).
+
+    The environment variable CORRACT_PROFILE overrides the file's `profile:` key.
+    """
+    path = Path(path) if path is not None else DEFAULT_PARAMS
+    if not path.is_file():
+        raise ConfigError(f"{path}: params file not found")
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    return resolve(raw, profile, source=str(path))

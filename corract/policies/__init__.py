@@ -1,0 +1,1 @@
+"""Policies, one folder each; importing this package fills the registry."""

@@ -1,0 +1,1 @@
+"""The simulated capture bench: PIPER_X arm, compliant dual-axis stage, cameras, scenarios."""

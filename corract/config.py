@@ -187,7 +187,9 @@ def resolve(raw: dict[str, Any], profile: str | None = None, source: str = "para
     profiles = raw.get("profiles") or {}
     if not isinstance(profiles, dict) or set(profiles) - set(PROFILES):
         raise ConfigError(f"{source}: profiles: keys must be among {PROFILES}")
-    merged = deep_merge({k: v for k, v in raw.items() if k != "profiles"}, profiles.get(profile) or {})
+    merged = deep_merge(
+        {k: v for k, v in raw.items() if k != "profiles"}, profiles.get(profile) or {}
+    )
 
     seed = merged.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:

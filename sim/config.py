@@ -34,7 +34,8 @@ class SimConfig:
             raise ValueError("physics_hz and control_hz must be positive")
         if self.physics_hz % self.control_hz:
             raise ValueError(
-                f"physics_hz ({self.physics_hz}) must be a multiple of control_hz ({self.control_hz})"
+                f"physics_hz ({self.physics_hz}) must be a multiple of "
+                f"control_hz ({self.control_hz})"
             )
         if self.image_height < 16 or self.image_width < 16:
             raise ValueError("image_height and image_width must be at least 16")
@@ -42,7 +43,9 @@ class SimConfig:
             raise ValueError("episode_seconds must be positive")
         unknown = set(self.cameras) - set(CAMERA_NAMES)
         if unknown or not self.cameras:
-            raise ValueError(f"cameras must be a non-empty subset of {CAMERA_NAMES}, got {self.cameras}")
+            raise ValueError(
+                f"cameras must be a non-empty subset of {CAMERA_NAMES}, got {self.cameras}"
+            )
         bad = set(self.masd_limits) - set(JOINT_NAMES[:6])
         if bad:
             raise ValueError(f"masd_limits keys must be joint names j1..j6, got {sorted(bad)}")

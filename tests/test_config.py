@@ -1,0 +1,101 @@
+"""params.yaml -> typed config: profiles, validation errors that name the key."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import yaml
+
+from corract.config import DEFAULT_PARAMS, PROFILES, load_params, resolve
+from corract.schema import ConfigError
+
+
+@pytest.fixture(scope="module")
+def raw() -> dict:
+    return yaml.safe_load(DEFAULT_PARAMS.read_text())
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_every_profile_resolves(profile: str) -> None:
+    p = load_params(profile=profile)
+    assert p.profile == profile
+    assert p.sim.physics_hz % p.sim.control_hz == 0
+    assert set(p.policy) >= {"act", "corract", "dp"}
+
+
+def test_profiles_change_sizes() -> None:
+    smoke, paper = load_params(profile="smoke"), load_params(profile="paper")
+    assert (paper.sim.image_height, paper.sim.image_width) == (480, 640)
+    assert smoke.sim.image_height < paper.sim.image_height
+    assert smoke.data.episodes < paper.data.episodes
+
+
+def test_env_var_picks_profile(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CORRACT_PROFILE", "smoke")
+    assert load_params().profile == "smoke"
+
+
+def test_unknown_key_names_the_key(raw: dict) -> None:
+    bad = copy.deepcopy(raw)
+    bad["data"]["episods"] = 3
+    with pytest.raises(ConfigError, match=r"data: unknown key\(s\) \['episods'\]"):
+        resolve(bad, source="p.yaml")
+
+
+def test_bad_type_names_key_and_expectation(raw: dict) -> None:
+    bad = copy.deepcopy(raw)
+    bad["sim"]["control_hz"] = "fast"
+    with pytest.raises(ConfigError, match=r"p.yaml: sim.control_hz: expected an integer"):
+        resolve(bad, source="p.yaml")
+
+
+def test_bad_value_is_caught_by_post_init(raw: dict) -> None:
+    bad = copy.deepcopy(raw)
+    bad["sim"]["control_hz"] = 7  # 240 is not a multiple of 7
+    with pytest.raises(ConfigError, match="sim: physics_hz"):
+        resolve(bad, source="p.yaml")
+
+
+def test_bad_profile_and_literal(raw: dict) -> None:
+    with pytest.raises(ConfigError, match="profile: expected one of"):
+        resolve(raw, profile="huge")
+    bad = copy.deepcopy(raw)
+    bad["inference"]["agg_convention"] = "newest"
+    with pytest.raises(
+        ConfigError, match=r"inference.agg_convention: expected one of 'paper', 'act'"
+    ):
+        resolve(bad)
+
+
+def test_unknown_policy_and_section(raw: dict) -> None:
+    bad = copy.deepcopy(raw)
+    bad["policy"]["vla"] = {}
+    with pytest.raises(ConfigError, match=r"unknown polic\(ies\) \['vla'\]"):
+        resolve(bad)
+    bad = copy.deepcopy(raw)
+    bad["optimiser"] = {}
+    with pytest.raises(ConfigError, match="unknown top-level key"):
+        resolve(bad)
+
+
+def test_missing_file_is_clear(tmp_path) -> None:
+    with pytest.raises(ConfigError, match="params file not found"):
+        load_params(tmp_path / "nope.yaml")
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("sim: [unclosed")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_params(broken)
+
+
+def test_cli_reports_config_error_and_exits_nonzero(tmp_path, monkeypatch) -> None:
+    import subprocess
+    import sys
+
+    monkeypatch.setenv("CORRACT_PROFILE", "enormous")
+    out = subprocess.run(
+        [sys.executable, "-m", "pipeline.cli", "params"], capture_output=True, text=True
+    )
+    assert out.returncode == 2
+    assert "profile: expected one of" in out.stderr
+    assert "Traceback" not in out.stderr

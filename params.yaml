@@ -32,10 +32,39 @@ data:
   in_memory: auto
   loader_workers: 1
 
+# Policy sizes. Defaults here are the papers' (ACT / this paper / diffusion_policy); the profiles
+# below shrink them. Shared facts (chunk size k, image size, cameras) come from `data:`.
 policy:
-  act: {}
-  corract: {}
-  dp: {}
+  act: &act_paper
+    d_model: 512
+    dim_feedforward: 3200
+    n_heads: 8
+    n_encoder_layers: 4
+    n_decoder_layers: 7
+    n_vae_encoder_layers: 4
+    latent_dim: 32
+    kl_weight: 10.0
+    dropout: 0.1
+    backbone_layers: 4  # full ResNet-18: 32x down, 512 channels (480x640 -> 15x20x512)
+    backbone_weights: null  # path to a torchvision resnet18 state_dict; null: from scratch
+  corract:
+    <<: *act_paper
+    n_cost_latents: 2
+    n_cost_blocks: 3
+    cost_scale: true
+    cost_cnn_layers: null  # derived from the feature map (3 at 15x20: -> 7x10 -> 3x5 -> 2x3)
+  dp:
+    horizon: 16
+    n_obs_steps: 2
+    n_action_steps: 8
+    down_dims: [512, 1024, 2048]
+    kernel_size: 5
+    diffusion_step_embed_dim: 128
+    pooling: spatial_softmax
+    num_train_timesteps: 100
+    num_inference_steps: 100
+    scheduler: ddpm
+    use_ema: true
 
 train:
   epochs: 20
@@ -68,7 +97,20 @@ profiles:
     data: {episodes: 4, image_height: 48, image_width: 64, chunk_size: 10, loader_workers: 0}
     train: {epochs: 1, batch_size: 8}
     eval: {episodes: 2}
-  cpu: {}
+    policy:
+      act: &act_smoke
+        {d_model: 32, dim_feedforward: 64, n_heads: 2, n_encoder_layers: 1, n_decoder_layers: 1,
+         n_vae_encoder_layers: 1, latent_dim: 8, dropout: 0.0, backbone_layers: 3}
+      corract: {<<: *act_smoke, n_cost_blocks: 1}
+      dp: {horizon: 8, n_action_steps: 4, down_dims: [32, 64], diffusion_step_embed_dim: 32,
+           n_keypoints: 8, backbone_layers: 3, scheduler: ddim, num_inference_steps: 10}
+  cpu:
+    policy:
+      # 96x128 images; ResNet-18 truncated after layer3 (16x down): 6x8x256 features per camera.
+      act: &act_cpu
+        {d_model: 256, dim_feedforward: 1024, n_heads: 8, backbone_layers: 3}
+      corract: {<<: *act_cpu}
+      dp: {down_dims: [128, 256, 512], n_keypoints: 32, backbone_layers: 3}
   paper:
     sim: {control_hz: 30, image_height: 480, image_width: 640}
     data: {episodes: 50, image_height: 480, image_width: 640, chunk_size: 60}

@@ -1,0 +1,52 @@
+"""ACT configuration (the transformer sizes; shared facts such as k and image size come from the
+data features, never from here)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class ACTConfig:
+    """ACT (Zhao et al. 2023) sizes and loss weights.
+
+    Defaults are the ACT paper's (and this paper's) sizes; params.yaml shrinks them per profile.
+    """
+
+    d_model: int = 512
+    dim_feedforward: int = 3200
+    n_heads: int = 8
+    n_encoder_layers: int = 4
+    n_decoder_layers: int = 7
+    n_vae_encoder_layers: int = 4
+    latent_dim: int = 32
+    kl_weight: float = 10.0
+    dropout: float = 0.1
+    pre_norm: bool = False  # ACT uses post-norm layers
+    # The paper: "the transformer decoder's Query uses fixed positional embeddings" (ACT learns them).
+    query_pos: Literal["fixed", "learned"] = "fixed"
+    # ResNet-18 depth: 4 = full (32x down, 512 ch); 3 = truncated after layer3 (16x down, 256 ch).
+    backbone_layers: int = 4
+    backbone_norm: Literal["batch", "group", "frozen_batch"] = "frozen_batch"
+    backbone_weights: str | None = None  # a torchvision resnet18 state_dict saved with torch.save
+
+    def __post_init__(self) -> None:
+        if self.d_model < 1 or self.dim_feedforward < 1:
+            raise ValueError("d_model and dim_feedforward must be positive")
+        if self.n_heads < 1 or self.d_model % self.n_heads:
+            raise ValueError(
+                f"d_model ({self.d_model}) must be a multiple of n_heads ({self.n_heads})"
+            )
+        if self.d_model % 2:
+            raise ValueError("d_model must be even (2D sine positional encoding)")
+        if min(self.n_encoder_layers, self.n_decoder_layers, self.n_vae_encoder_layers) < 1:
+            raise ValueError("every transformer stack needs at least 1 layer")
+        if self.latent_dim < 1:
+            raise ValueError("latent_dim must be positive")
+        if self.kl_weight < 0:
+            raise ValueError("kl_weight must be non-negative")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError("dropout must be in [0, 1)")
+        if self.backbone_layers not in (3, 4):
+            raise ValueError("backbone_layers must be 3 (truncated after layer3) or 4 (full)")

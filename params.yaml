@@ -66,12 +66,21 @@ policy:
     scheduler: ddpm
     use_ema: true
 
+# Training (corract/train.py). Seeded with `seed` (no per-policy offset: every policy sees the
+# same split and batch order). Multi-GPU: accelerator gpu, devices N, strategy ddp, under torchrun.
 train:
   epochs: 20
+  max_steps: -1  # -1: no limit
   batch_size: 16
   lr: 1.0e-4
   lr_backbone: 1.0e-5
   weight_decay: 1.0e-4
+  grad_clip: 10.0  # max gradient norm; 0 disables
+  accelerator: cpu
+  devices: 1
+  strategy: auto
+  precision: 32-true
+  deterministic: true
 
 inference:
   temporal_agg: true

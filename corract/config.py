@@ -76,6 +76,9 @@ class TrainConfig:
     precision: str = "32-true"
     limit_val_batches: float = 1.0
     log_every_n_steps: int = 10
+    # deterministic kernels where torch has them (ops without one warn, they do not fail)
+    deterministic: bool = True
+    sanity_val_steps: int = 2  # validation batches run before training, to fail early
 
     def __post_init__(self) -> None:
         if self.epochs < 1:
@@ -84,6 +87,12 @@ class TrainConfig:
             raise ValueError("batch_size must be at least 1")
         if self.lr <= 0 or self.lr_backbone < 0:
             raise ValueError("lr must be positive and lr_backbone non-negative")
+        if self.max_steps < -1 or self.max_steps == 0:
+            raise ValueError("max_steps must be -1 (no limit) or positive")
+        if self.devices < 1:
+            raise ValueError("devices must be at least 1")
+        if self.grad_clip < 0:
+            raise ValueError("grad_clip must be non-negative (0 disables clipping)")
 
 
 @dataclass(frozen=True)

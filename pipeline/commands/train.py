@@ -1,5 +1,100 @@
-"""`corract train ...` commands."""
+"""`corract train ...` commands.
+
+`corract train run --policy P` trains one policy on the frame-pair cache and writes
+`models/<P>.ckpt` (weights-only loadable, `corract.policies.load_policy`) and `models/<P>.json`
+(final losses, samples/s, epochs, steps, parameter count, wall time), tracking the run in MLflow
+(`pipeline.tracking`). Every default comes from params.yaml and the chosen profile.
+
+Multi-GPU: set `train.accelerator: gpu`, `train.devices: N`, `train.strategy: ddp` in params and
+launch under torchrun: `torchrun --nproc_per_node N -m pipeline.cli train run --policy P`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
 
 import typer
 
 app = typer.Typer(help="train commands", no_args_is_help=True)
+
+
+def _fail(message: str) -> None:
+    typer.secho(f"error: {message}", fg="red", err=True)
+    raise typer.Exit(2)
+
+
+@app.command("run")
+def run(
+    policy: str = typer.Option(..., "--policy", help="registered policy name: act, corract, dp"),
+    profile: str = typer.Option(None, help="smoke, cpu or paper (default: params.yaml's)"),
+    pairs: Path = typer.Option(None, help="frame-pair cache (default: paths.pairs)"),
+    out: Path = typer.Option(None, help="checkpoint path (default: <models_dir>/<policy>.ckpt)"),
+    epochs: int = typer.Option(None, min=1, help="override train.epochs"),
+    max_steps: int = typer.Option(None, min=1, help="stop after this many optimizer steps"),
+    params_file: Path = typer.Option(None, "--params", help="params file (default: params.yaml)"),
+    track: bool = typer.Option(True, help="log the run to MLflow (pipeline.tracking)"),
+    progress: bool = typer.Option(True, help="progress bar and model summary"),
+) -> None:
+    """Train one policy (Lightning), track it in MLflow and write its checkpoint and metrics."""
+    from corract.config import REPO_ROOT, load_params
+    from corract.policies.registry import registered_policies
+    from corract.schema import ConfigError
+
+    try:
+        params = load_params(params_file, profile=profile)
+    except ConfigError as err:
+        _fail(str(err))
+    known = registered_policies()
+    if policy not in known:
+        _fail(f"--policy: unknown policy {policy!r}; registered: {', '.join(known)}")
+    pairs = pairs if pairs is not None else REPO_ROOT / params.paths.pairs
+    out = out if out is not None else REPO_ROOT / params.paths.models_dir / f"{policy}.ckpt"
+    if not pairs.exists():
+        _fail(f"{pairs}: frame-pair cache not found; build it with `corract data pairs`")
+
+    from corract.train import fit
+    from pipeline import tracking
+
+    logger = None
+    extra: dict = {"git_commit": tracking.git_commit()}
+    if track:
+        logger = tracking.make_logger(params, policy)
+        logger.log_hyperparams(tracking.flat_params(params, policy, pairs=str(pairs), out=str(out)))
+        extra["mlflow_run_id"] = logger.run_id
+    result = fit(
+        params,
+        policy,
+        pairs,
+        out,
+        epochs=epochs,
+        max_steps=max_steps,
+        loggers=[logger] if logger is not None else None,
+        progress=progress,
+        extra=extra,
+    )
+    if result.checkpoint is None:  # a non-zero DDP rank: rank zero writes and logs
+        return
+    metrics_path = result.checkpoint.with_suffix(".json")
+    if logger is not None:
+        tracking.log_result(logger, result.metrics, [result.checkpoint, metrics_path])
+    m = result.metrics
+    val = f" val_loss {m['val_loss']:.4g}" if "val_loss" in m else ""
+    typer.echo(
+        f"{policy}: {m['epochs']} epochs, {m['steps']} steps, train_loss {m['train_loss']:.4g}"
+        f"{val}, {m['samples_per_s']:.1f} samples/s -> {result.checkpoint}, {metrics_path}"
+    )
+
+
+@app.command("init-tracking")
+def init_tracking(
+    profile: str = typer.Option(None, help="smoke, cpu or paper"),
+    params_file: Path = typer.Option(None, "--params", help="params file (default: params.yaml)"),
+) -> None:
+    """Create the MLflow database and experiment (once, before parallel training runs)."""
+    from corract.config import load_params
+    from pipeline import tracking
+
+    params = load_params(params_file, profile=profile)
+    uri = tracking.tracking_uri(params)
+    exp_id = tracking.ensure_experiment(uri)
+    typer.echo(f"MLflow experiment {tracking.EXPERIMENT!r} (id {exp_id}) at {uri}")

@@ -1,0 +1,153 @@
+"""MLflow: the one place that knows the tracking URI, the experiment and how runs are named.
+
+- Tracking URI: `MLFLOW_TRACKING_URI` if set (a user can point at an MLflow server), otherwise
+  `sqlite:///<repo>/<paths.mlflow_db>` (MLflow 3.18 refuses the old ./mlruns file store).
+- Experiment: "corract". For a SQLite store its artifacts live in `mlartifacts/` beside the
+  database file (inside the repository by default); a server decides for itself.
+- Runs: `train-<policy>-<profile>-s<seed>`, with the flattened configuration as params.
+
+`ensure_experiment` creates the database and the experiment under a file lock, so parallel
+writers (DVC matrix stages, sweeps) never race on the SQLite schema migration.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import os
+import subprocess
+from pathlib import Path
+from typing import Any
+from urllib.parse import unquote, urlparse
+
+import pipeline  # noqa: F401  (telemetry defaults before mlflow is imported)
+from corract.config import REPO_ROOT, Params
+
+EXPERIMENT = "corract"
+ARTIFACT_DIR = "mlartifacts"
+
+
+def tracking_uri(params: Params) -> str:
+    """The tracking URI: env MLFLOW_TRACKING_URI, else the repository's SQLite database."""
+    env = os.environ.get("MLFLOW_TRACKING_URI")
+    if env:
+        return env
+    db = Path(params.paths.mlflow_db)
+    db = db if db.is_absolute() else REPO_ROOT / db
+    return f"sqlite:///{db}"
+
+
+def sqlite_path(uri: str) -> Path | None:
+    """The database file of a `sqlite:///...` URI, None for any other store."""
+    parsed = urlparse(uri)
+    if parsed.scheme != "sqlite":
+        return None
+    # sqlite:////abs/path -> path "//abs/path"; sqlite:///rel -> "/rel" (relative to the cwd)
+    path = unquote(parsed.path)
+    return Path(path[1:]) if path.startswith("//") else Path(path.lstrip("/"))
+
+
+def artifact_location(uri: str) -> str | None:
+    """Artifact root for a new experiment: `mlartifacts/` beside a SQLite database."""
+    db = sqlite_path(uri)
+    return (db.resolve().parent / ARTIFACT_DIR).as_uri() if db is not None else None
+
+
+def ensure_experiment(uri: str, name: str = EXPERIMENT) -> str:
+    """Create the tracking database and the experiment if missing; return the experiment id."""
+    from mlflow import MlflowClient
+    from mlflow.exceptions import MlflowException
+
+    db = sqlite_path(uri)
+    lock_path = db.with_name(db.name + ".lock") if db is not None else None
+    if lock_path is not None:
+        lock_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_path or os.devnull, "a") as lock:
+        if lock_path is not None:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        client = MlflowClient(tracking_uri=uri)
+        exp = client.get_experiment_by_name(name)
+        if exp is not None:
+            return exp.experiment_id
+        try:
+            return client.create_experiment(name, artifact_location=artifact_location(uri))
+        except MlflowException:
+            # another process (e.g. against a server) created it first
+            exp = client.get_experiment_by_name(name)
+            if exp is None:
+                raise
+            return exp.experiment_id
+
+
+def run_name(kind: str, policy: str, profile: str, seed: int) -> str:
+    """`train-act-cpu-s0`."""
+    return f"{kind}-{policy}-{profile}-s{seed}"
+
+
+def git_commit() -> str | None:
+    """HEAD of the repository, with `-dirty` if tracked files changed; None outside git."""
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=REPO_ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ("-dirty" if dirty else "")
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        value = dataclasses.asdict(value)
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(f"{prefix}.{k}" if prefix else str(k), v, out)
+    else:
+        out[prefix] = value
+
+
+def flat_params(params: Params, policy: str, **extra: Any) -> dict[str, Any]:
+    """The run's params: the policy's config, train, data, profile, seed, git commit."""
+    out: dict[str, Any] = {
+        "policy_name": policy,
+        "profile": params.profile,
+        "seed": params.seed,
+        "git_commit": git_commit() or "unknown",
+        "params_file": params.source,
+    }
+    _flatten("policy", params.policy_config(policy), out)
+    _flatten("train", params.train, out)
+    _flatten("data", params.data, out)
+    _flatten("inference", params.inference, out)
+    out.update(extra)
+    return out
+
+
+def make_logger(params: Params, policy: str, kind: str = "train") -> Any:
+    """Lightning's MLFlowLogger for a run of `policy`, the experiment created beforehand."""
+    from lightning.pytorch.loggers import MLFlowLogger
+
+    uri = tracking_uri(params)
+    ensure_experiment(uri)
+    return MLFlowLogger(
+        experiment_name=EXPERIMENT,
+        run_name=run_name(kind, policy, params.profile, params.seed),
+        tracking_uri=uri,
+        log_model=False,  # the policy checkpoint is logged explicitly by `log_result`
+    )
+
+
+def log_result(logger: Any, metrics: dict[str, Any], files: list[Path]) -> None:
+    """Log the final metrics (as `final/<name>`) and the files as artifacts of the logger's run."""
+    client, run_id = logger.experiment, logger.run_id
+    for key, value in metrics.items():
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            client.log_metric(run_id, f"final/{key}", float(value))
+    for path in files:
+        client.log_artifact(run_id, str(path))

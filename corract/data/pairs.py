@@ -1,0 +1,179 @@
+"""The frame-pair cache: the episode store resized to the training resolution, with the indices a
+training sample needs precomputed.
+
+```
+PAIRS.zarr/
+  images/<camera>   (N, h, w, 3) uint8   every camera, data.image_height x image_width (INTER_AREA)
+  qpos (N, D), action (N, A) float32     raw values
+  prev_index (N,) int64                  index of frame t - gap in the same episode (edge-padded)
+  chunk_index (N, k) int64               t .. t+k-1, clamped to the episode's last frame
+  chunk_is_pad (N, k) bool               True where t + j is past the episode's end
+  episode_index (N,), frame_index (N,) int64
+  meta/episode_ends (E,) int64
+  stats/{qpos,action}_{mean,std}         float32, std clipped >= data.std_min (as ACT)
+  attrs: format, source_store, store_fingerprint, image sizes, correlation_camera, pair_gap,
+         chunk_size, fps, cameras, joint_names, scenarios, std_min, ...
+```
+
+The pair (I_t, I_{t-gap}) of the correlation camera is `images[cam][t]` and
+`images[cam][prev_index[t]]`: storing the index instead of a second copy of the frames halves
+the cache and serves every camera.
+Statistics are over all frames (as ACT); splits are chosen later, by episode, by the DataModule.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import zarr
+from tqdm import tqdm
+
+from corract.config import DataConfig
+from corract.data.atomic import atomic_dir
+from corract.data.ingest import open_store
+from corract.data.zarr_io import FrameWriter, create_frames, open_checked, write_lowdim
+
+log = logging.getLogger(__name__)
+
+PAIRS_FORMAT = "corract.pairs"
+PAIRS_VERSION = 1
+STATS_KEYS = ("qpos_mean", "qpos_std", "action_mean", "action_std")
+
+
+def pair_indices(episode_ends: np.ndarray, gap: int, chunk_size: int) -> dict[str, np.ndarray]:
+    """Per-frame indices for pairs and action chunks from the episode boundaries.
+
+    Returns:
+        prev_index (N,), chunk_index (N, k), chunk_is_pad (N, k), episode_index (N,),
+        frame_index (N,); int64 except chunk_is_pad (bool).
+    """
+    ends = np.asarray(episode_ends, dtype=np.int64)
+    if ends.ndim != 1 or len(ends) == 0 or (np.diff(ends, prepend=0) <= 0).any():
+        raise ValueError(f"episode_ends must be strictly increasing and positive, got {ends}")
+    starts = np.concatenate([[0], ends[:-1]])
+    lengths = ends - starts
+    episode = np.repeat(np.arange(len(ends), dtype=np.int64), lengths)  # (N,)
+    t = np.arange(ends[-1], dtype=np.int64)
+    start_of, last_of = starts[episode], ends[episode] - 1
+    prev = np.maximum(t - gap, start_of)  # edge padding at the episode start
+    offsets = t[:, None] + np.arange(chunk_size, dtype=np.int64)[None, :]  # (N, k)
+    is_pad = offsets > last_of[:, None]
+    chunk = np.minimum(offsets, last_of[:, None])  # padded steps repeat the last action
+    return {
+        "prev_index": prev,
+        "chunk_index": chunk,
+        "chunk_is_pad": is_pad,
+        "episode_index": episode,
+        "frame_index": t - start_of,
+    }
+
+
+def compute_stats(qpos: np.ndarray, action: np.ndarray, std_min: float) -> dict[str, np.ndarray]:
+    """Mean and std (population, float64 accumulation) of qpos and action; std >= std_min."""
+    out = {}
+    for name, x in (("qpos", qpos), ("action", action)):
+        x = np.asarray(x, dtype=np.float64)
+        out[f"{name}_mean"] = x.mean(axis=0).astype(np.float32)
+        out[f"{name}_std"] = np.clip(x.std(axis=0), std_min, None).astype(np.float32)
+    return out
+
+
+def resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
+    """(B, H, W, 3) uint8 -> (B, height, width, 3) with cv2.INTER_AREA (no-op at the same size)."""
+    if frames.shape[1:3] == (height, width):
+        return frames
+    out = np.empty((len(frames), height, width, 3), dtype=np.uint8)
+    for i, frame in enumerate(frames):
+        out[i] = cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
+    return out
+
+
+def _fingerprint(store_attrs: dict) -> str:
+    h = hashlib.sha256()
+    for src in store_attrs.get("sources", []):
+        h.update(f"{src['name']}:{src['sha256']}\n".encode())
+    return h.hexdigest()
+
+
+def build_pairs(
+    store: str | os.PathLike, out: str | os.PathLike, cfg: DataConfig, progress: bool = True
+) -> Path:
+    """Build the pair cache at `out` (atomically) from an episode store with settings `cfg`."""
+    src = open_store(store)
+    attrs = dict(src.attrs)
+    cameras = list(attrs["cameras"])
+    if cfg.correlation_camera not in cameras:
+        raise ValueError(
+            f"{store}: attrs.cameras: the correlation camera {cfg.correlation_camera!r} "
+            f"(data.correlation_camera) is not among the store's cameras {cameras}"
+        )
+    ends = src["meta/episode_ends"][:]
+    n = int(ends[-1])
+    idx = pair_indices(ends, cfg.pair_gap, cfg.chunk_size)
+    qpos = src["data/qpos"][:]
+    action = src["data/action"][:]
+    stats = compute_stats(qpos, action, cfg.std_min)
+    h, w = cfg.image_height, cfg.image_width
+
+    out = Path(out)
+    with atomic_dir(out) as tmp:
+        root = zarr.open_group(str(tmp), mode="w", zarr_format=3)
+        write_lowdim(root, "qpos", qpos)
+        write_lowdim(root, "action", action)
+        for name, arr in idx.items():
+            write_lowdim(root, name, arr)
+        write_lowdim(root, "meta/episode_ends", ends.astype(np.int64))
+        for name, arr in stats.items():
+            write_lowdim(root, f"stats/{name}", arr)
+        bar = tqdm(total=n * len(cameras), desc="pairs frames", disable=not progress)
+        for cam in cameras:
+            source = src[f"data/images/{cam}"]
+            writer = FrameWriter(create_frames(root, f"images/{cam}", n, (h, w, 3)))
+            step = source.shards[0] if source.shards else 256
+            for start in range(0, n, step):
+                block = source[start : start + step]  # (<=step, H, W, 3)
+                writer.append(resize_frames(block, h, w))
+                bar.update(len(block))
+            writer.close()
+        bar.close()
+        root.attrs.update(
+            {
+                "source_store": str(store),
+                "store_fingerprint": _fingerprint(attrs),
+                "source_image_shapes": attrs["image_shapes"],
+                "image_height": h,
+                "image_width": w,
+                "correlation_camera": cfg.correlation_camera,
+                "pair_gap": cfg.pair_gap,
+                "chunk_size": cfg.chunk_size,
+                "std_min": cfg.std_min,
+                "fps": attrs["fps"],
+                "cameras": cameras,
+                "joint_names": attrs["joint_names"],
+                "state_dim": attrs["state_dim"],
+                "action_dim": attrs["action_dim"],
+                "n_frames": n,
+                "n_episodes": len(ends),
+                "scenarios": attrs.get("scenarios", []),
+                "sim": attrs.get("sim"),
+            }
+        )
+        root.attrs.update({"format": PAIRS_FORMAT, "format_version": PAIRS_VERSION})
+    log.info("pairs: %d frames of %d episodes at %dx%d -> %s", n, len(ends), h, w, out)
+    return out
+
+
+def open_pairs(path: str | os.PathLike) -> zarr.Group:
+    """Open a complete pair cache (refuses missing, half-written or foreign folders)."""
+    return open_checked(path, PAIRS_FORMAT, PAIRS_VERSION, "pairs")
+
+
+def load_stats(pairs_path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Normalisation statistics stored with a pair cache: qpos/action mean and std (float32)."""
+    group = open_pairs(pairs_path)
+    return {key: group[f"stats/{key}"][:] for key in STATS_KEYS}

@@ -1,0 +1,194 @@
+"""Record demonstrations: the scripted expert in the simulator, one ACT-layout HDF5 file each.
+
+Determinism: episode i (0-based attempt number) always runs with seed `seed + i` and is written as
+`episode_{i:06d}.hdf5`, whichever worker runs it and however many workers there are. A failed
+episode is dropped (unless keep_failed) and leaves a gap in the numbering, so a file's name always
+tells its seed; `record_summary.json` lists every attempt (seed, success, kept). The folder is
+built under a temporary name and renamed into place when every episode is done.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from corract.data.atomic import atomic_dir
+from corract.data.episode import episode_name, write_episode
+from sim.config import JOINT_NAMES, SimConfig
+
+log = logging.getLogger(__name__)
+
+SUMMARY_NAME = "record_summary.json"
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    index: int
+    seed: int
+    scenario: str
+    config: SimConfig
+    folder: str
+    keep_failed: bool
+
+
+def run_expert_episode(scenario: str, seed: int, config: SimConfig) -> dict[str, Any]:
+    """One expert episode in a fresh env: per-step observations and actions as arrays.
+
+    Returns a dict with qpos/qvel/effort/action (T, D), images {cam: (T, H, W, 3)}, success,
+    relaxed_success and the scenario spec.
+    """
+    import sim
+    from sim.expert import ScriptedExpert
+
+    env = sim.make_env(scenario, seed=seed, config=config)
+    try:
+        obs, info = env.reset(seed=seed)
+        expert = ScriptedExpert(config, seed)
+        expert.reset(obs, info)
+        steps: dict[str, list[np.ndarray]] = {"qpos": [], "qvel": [], "effort": [], "action": []}
+        frames: dict[str, list[np.ndarray]] = {cam: [] for cam in config.cameras}
+        while True:
+            action = np.asarray(expert.act(obs, info), dtype=np.float32)
+            for key in ("qpos", "qvel", "effort"):
+                steps[key].append(np.asarray(obs[key], dtype=np.float32))
+            steps["action"].append(action)
+            for cam in config.cameras:
+                frames[cam].append(np.asarray(obs["images"][cam], dtype=np.uint8))
+            obs, _, terminated, truncated, info = env.step(action)
+            if terminated or truncated:
+                break
+        spec = env.unwrapped.scenario_spec()
+    finally:
+        env.close()
+    out: dict[str, Any] = {k: np.stack(v) for k, v in steps.items()}  # (T, D)
+    out["images"] = {cam: np.stack(v) for cam, v in frames.items()}  # (T, H, W, 3)
+    out["success"] = bool(info.get("is_success", False))
+    out["relaxed_success"] = bool(info.get("relaxed_success", False))
+    out["scenario"] = spec
+    return out
+
+
+def _record_one(task: EpisodeTask) -> dict[str, Any]:
+    """Worker body: run episode `task.index` and write its file when kept."""
+    t0 = time.perf_counter()
+    ep = run_expert_episode(task.scenario, task.seed, task.config)
+    kept = ep["success"] or task.keep_failed
+    if kept:
+        write_episode(
+            Path(task.folder) / episode_name(task.index),
+            qpos=ep["qpos"],
+            qvel=ep["qvel"],
+            effort=ep["effort"],
+            action=ep["action"],
+            images=ep["images"],
+            fps=task.config.control_hz,
+            sim=True,
+            scenario=ep["scenario"],
+            seed=task.seed,
+            success=ep["success"],
+            relaxed_success=ep["relaxed_success"],
+            joint_names=JOINT_NAMES[: ep["qpos"].shape[1]],
+        )
+    return {
+        "index": task.index,
+        "seed": task.seed,
+        "file": episode_name(task.index) if kept else None,
+        "success": ep["success"],
+        "relaxed_success": ep["relaxed_success"],
+        "frames": len(ep["action"]),
+        "kept": kept,
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def record(
+    out: str | os.PathLike,
+    episodes: int,
+    seed: int,
+    scenario: str,
+    config: SimConfig,
+    workers: int = 2,
+    keep_failed: bool = False,
+    progress: bool = True,
+    episode_seconds: float | None = None,
+) -> dict[str, Any]:
+    """Record `episodes` expert attempts into the folder `out` (replaced atomically).
+
+    Args:
+        out: destination folder of `episode_{i:06d}.hdf5` files.
+        episodes: number of attempts; episode i uses seed `seed + i`.
+        seed: base seed.
+        scenario: scenario name (the simulator's registry).
+        config: simulator settings (cameras, image size, rates).
+        workers: parallel processes (spawned; 1 runs in this process).
+        keep_failed: keep episodes where the expert failed (dropped by default).
+        progress: show a progress bar.
+        episode_seconds: override of `config.episode_seconds` (smoke runs).
+
+    Returns:
+        The summary also written to `out/record_summary.json` (attempts, kept, dropped, per-episode
+        rows) plus the wall time in seconds (`seconds`, not written: the folder stays
+        deterministic).
+    """
+    if episodes < 1 or workers < 1:
+        raise ValueError(f"episodes and workers must be at least 1, got {episodes}, {workers}")
+    if episode_seconds is not None:
+        config = replace(config, episode_seconds=episode_seconds)
+    t0 = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    with atomic_dir(out) as tmp:
+        tasks = [
+            EpisodeTask(i, seed + i, scenario, config, str(tmp), keep_failed)
+            for i in range(episodes)
+        ]
+        bar = tqdm(total=episodes, desc=f"record {scenario}", disable=not progress)
+        if workers == 1:
+            for task in tasks:
+                rows.append(_record_one(task))
+                bar.update()
+        else:
+            # spawn: pybullet and rendering state must not be inherited from a forked parent
+            with mp.get_context("spawn").Pool(min(workers, episodes)) as pool:
+                for row in pool.imap_unordered(_record_one, tasks):
+                    rows.append(row)
+                    bar.update()
+        bar.close()
+        rows.sort(key=lambda r: r["index"])
+        summary = {
+            "scenario": scenario,
+            "seed": seed,
+            "attempts": episodes,
+            "kept": sum(r["kept"] for r in rows),
+            "succeeded": sum(r["success"] for r in rows),
+            "dropped": [r["index"] for r in rows if not r["kept"]],
+            "frames": sum(r["frames"] for r in rows if r["kept"]),
+            "keep_failed": keep_failed,
+            "episodes": [{k: v for k, v in r.items() if k != "seconds"} for r in rows],
+        }
+        (tmp / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")
+        if summary["kept"] == 0:
+            raise RuntimeError(
+                f"record: all {episodes} expert episodes of {scenario!r} failed; nothing to keep "
+                "(pass --keep-failed to keep them)"
+            )
+    summary["seconds"] = time.perf_counter() - t0
+    log.info(
+        "record: %d/%d episodes succeeded, %d kept, %d dropped (failed), %d frames, %.1f s -> %s",
+        summary["succeeded"],
+        episodes,
+        summary["kept"],
+        len(summary["dropped"]),
+        summary["frames"],
+        summary["seconds"],
+        out,
+    )
+    return summary

@@ -38,13 +38,9 @@ def jacobian(q: np.ndarray, tool: np.ndarray) -> np.ndarray:
     In modified DH the axis of joint i is the z axis of frame i, through frame i's origin.
     """
     frames, T = tool_frames(q, tool)
-    p = T[:3, 3]
-    J = np.empty((6, N_JOINTS))
-    for i, F in enumerate(frames):
-        z, o = F[:3, 2], F[:3, 3]
-        J[:3, i] = np.cross(z, p - o)
-        J[3:, i] = z
-    return J
+    F = np.stack(frames)  # (6, 4, 4)
+    z, o = F[:, :3, 2], F[:, :3, 3]  # (6, 3) joint axes and their origins
+    return np.concatenate([np.cross(z, T[:3, 3] - o).T, z.T])  # (6, 6)
 
 
 def rotation_error(R_goal: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -98,10 +94,16 @@ def solve_ik(
     """
     q = np.clip(np.asarray(q_init, dtype=float).copy(), lower, upper)
     err = pose_error(T_goal, tool_pose(q, tool))
-    it = 0
+    it, best, stalled = 0, np.inf, 0
     for it in range(1, max_iter + 1):
         if np.linalg.norm(err[:3]) < position_tol and np.linalg.norm(err[3:]) < rotation_tol:
             it -= 1
+            break
+        # give up on a goal out of reach (or against a joint limit): the error stops falling
+        size = float(np.linalg.norm(err))
+        stalled = stalled + 1 if size > 0.999 * best else 0
+        best = min(best, size)
+        if stalled >= 8:
             break
         J = jacobian(q, tool)
         lam2 = (damping * (1.0 + 10.0 * np.linalg.norm(err))) ** 2

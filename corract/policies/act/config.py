@@ -24,11 +24,11 @@ class ACTConfig:
     kl_weight: float = 10.0
     dropout: float = 0.1
     pre_norm: bool = False  # ACT uses post-norm layers
-    # The paper: "the transformer decoder's Query uses fixed positional embeddings" (ACT learns them).
+    # The paper: "the decoder's Query uses fixed positional embeddings" (ACT learns them).
     query_pos: Literal["fixed", "learned"] = "fixed"
     # ResNet-18 depth: 4 = full (32x down, 512 ch); 3 = truncated after layer3 (16x down, 256 ch).
     backbone_layers: int = 4
-    backbone_norm: Literal["batch", "group", "frozen_batch"] = "frozen_batch"
+    backbone_norm: Literal["batch", "group"] = "batch"
     backbone_weights: str | None = None  # a torchvision resnet18 state_dict saved with torch.save
 
     def __post_init__(self) -> None:

@@ -1,13 +1,145 @@
-"""ACT policy (being written)."""
+"""ACT: CVAE encoder -> z; per-camera ResNet-18 tokens + proprio + z -> transformer -> k actions.
+
+Follows the ACT paper / tonyzhaozh/act detr_vae.py with two deliberate differences:
+- the head reads the LAST of the decoder layers (ACT's code reads the first, issues #10/#52);
+- one ResNet-18 per camera (the paper; ACT's code shares backbones[0]), and a learned camera
+  embedding is added to the 2D sine positions so the encoder can tell the cameras apart.
+Loss: L1 over the non-padded chunk entries + kl_weight * KL(q(z|a, qpos) || N(0, I)).
+"""
 
 from __future__ import annotations
 
-from torch import nn
+from typing import Any
 
+import torch
+from torch import Tensor, nn
+
+from corract.config import InferenceConfig
+from corract.nn.resnet import ResNetBackbone
+from corract.nn.transformer import Decoder, Encoder, sine_1d, sine_2d
 from corract.policies.act.config import ACTConfig
+from corract.policies.base import Policy, PolicyFeatures
 from corract.policies.registry import register_policy
+
+Feats = dict[str, Tensor]
 
 
 @register_policy("act", ACTConfig)
-class ACTPolicy(nn.Module):
+class ACTPolicy(Policy):
     name = "act"
+
+    def __init__(
+        self,
+        config: ACTConfig,
+        features: PolicyFeatures | dict[str, Any],
+        stats: dict[str, Any] | None,
+        inference: InferenceConfig | None = None,
+    ) -> None:
+        super().__init__(config, features, stats, inference)
+        c, f = config, self.features
+        d, k = c.d_model, f.chunk_size
+        self.backbones = nn.ModuleDict(
+            {
+                cam: ResNetBackbone(c.backbone_layers, c.backbone_norm, c.backbone_weights)
+                for cam in f.cameras
+            }
+        )
+        bb = self.backbones[f.cameras[0]]
+        self.feat_hw = bb.output_hw(f.image_height, f.image_width)
+        self.input_proj = nn.Conv2d(bb.num_channels, d, 1)
+        self.cam_embed = nn.Parameter(torch.randn(len(f.cameras), d) * 0.02)
+        self.register_buffer("img_pos", sine_2d(*self.feat_hw, d), persistent=False)  # (hw, d)
+        self.state_proj = nn.Linear(f.state_dim, d)
+        self.latent_out_proj = nn.Linear(c.latent_dim, d)
+        self.extra_pos = nn.Embedding(2, d)  # positions of the [z, proprio] tokens
+        args = (d, c.n_heads, c.dim_feedforward, c.dropout, c.pre_norm)
+        self.encoder = Encoder(c.n_encoder_layers, *args)
+        self.decoder = Decoder(c.n_decoder_layers, *args)
+        if c.query_pos == "learned":
+            self.query_embed = nn.Parameter(torch.randn(k, d) * 0.02)
+        else:
+            self.register_buffer("query_embed", sine_1d(k, d), persistent=False)  # (k, d)
+        self.head = nn.Linear(d, f.action_dim)
+        # CVAE encoder over [CLS, proprio, a_t .. a_{t+k-1}]
+        self.vae_cls = nn.Parameter(torch.randn(1, d) * 0.02)
+        self.vae_state_proj = nn.Linear(f.state_dim, d)
+        self.vae_action_proj = nn.Linear(f.action_dim, d)
+        self.vae_encoder = Encoder(c.n_vae_encoder_layers, *args)
+        self.vae_latent_proj = nn.Linear(d, 2 * c.latent_dim)
+        self.register_buffer("vae_pos", sine_1d(k + 2, d), persistent=False)  # (k+2, d)
+
+    # ----- pieces ----------------------------------------------------------------------------
+    def encode_latent(
+        self, qpos_n: Tensor, action_n: Tensor, is_pad: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """q(z | qpos, actions): (mu, logvar), each (B, latent)."""
+        b = qpos_n.shape[0]
+        tokens = torch.cat(
+            (
+                self.vae_cls.expand(b, 1, -1),
+                self.vae_state_proj(qpos_n)[:, None],
+                self.vae_action_proj(action_n),
+            ),
+            dim=1,
+        )  # (B, 2 + k, d)
+        pad = torch.cat((torch.zeros(b, 2, dtype=torch.bool, device=is_pad.device), is_pad), 1)
+        out = self.vae_encoder(tokens, self.vae_pos.expand(b, -1, -1), pad)  # (B, 2 + k, d)
+        mu, logvar = self.vae_latent_proj(out[:, 0]).chunk(2, dim=-1)
+        return mu, logvar
+
+    def backbone_features(self, obs: dict[str, Any]) -> tuple[Feats, Feats]:
+        """Current features per camera and previous-frame features (none for ACT)."""
+        self.check_images(obs["images"], self.features.cameras, "images")
+        cur = {
+            c: self.backbones[c](self.norm_image(obs["images"][c])) for c in self.features.cameras
+        }
+        return cur, {}
+
+    def extra_tokens(
+        self, obs: dict[str, Any], cur: Feats, prev: Feats
+    ) -> tuple[Tensor, Tensor] | None:
+        """Tokens appended to the encoder input after the visual ones (corract: cost tokens)."""
+        return None
+
+    def decode(self, obs: dict[str, Any], z: Tensor) -> Tensor:
+        """Observation + z (B, latent) -> normalised action chunk (B, k, D)."""
+        cur, prev = self.backbone_features(obs)
+        b = z.shape[0]
+        tokens = [
+            self.latent_out_proj(z)[:, None],
+            self.state_proj(self.norm_qpos(obs["qpos"]))[:, None],
+        ]
+        pos = [self.extra_pos.weight.unsqueeze(0).expand(b, -1, -1)]  # (B, 2, d)
+        for i, cam in enumerate(self.features.cameras):
+            tokens.append(self.input_proj(cur[cam]).flatten(2).transpose(1, 2))  # (B, hw, d)
+            pos.append((self.img_pos + self.cam_embed[i]).unsqueeze(0).expand(b, -1, -1))
+        extra = self.extra_tokens(obs, cur, prev)
+        if extra is not None:
+            tokens.append(extra[0])
+            pos.append(extra[1])
+        src = torch.cat(tokens, dim=1)  # (B, 2 + n_cam*hw [+ cost], d)
+        src_pos = torch.cat(pos, dim=1)
+        memory = self.encoder(src, src_pos)
+        query_pos = self.query_embed.unsqueeze(0).expand(b, -1, -1)  # (B, k, d)
+        hs = self.decoder(torch.zeros_like(query_pos), memory, src_pos, query_pos)  # (B, k, d)
+        return self.head(hs)  # (B, k, D)
+
+    # ----- interface -------------------------------------------------------------------------
+    def compute_loss(self, batch: dict[str, Any]) -> dict[str, Tensor]:
+        action = batch["action"][:, : self.features.chunk_size]
+        is_pad = batch["action_is_pad"][:, : self.features.chunk_size].bool()
+        action_n = self.norm_action(action)
+        mu, logvar = self.encode_latent(self.norm_qpos(batch["qpos"]), action_n, is_pad)
+        z = mu + torch.randn_like(mu) * (0.5 * logvar).exp()  # reparameterisation
+        pred = self.decode(batch, z)  # (B, k, D)
+        valid = (~is_pad).unsqueeze(-1).to(pred.dtype)  # (B, k, 1)
+        l1 = ((pred - action_n).abs() * valid).sum() / (valid.sum() * pred.shape[-1]).clamp(min=1)
+        kl = (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp())).sum(-1).mean()
+        loss = l1 + self.config.kl_weight * kl
+        return {"loss": loss, "l1": l1.detach(), "kl": kl.detach()}
+
+    @torch.no_grad()
+    def predict_action_chunk(self, obs: dict[str, Any]) -> Tensor:
+        b = obs["qpos"].shape[0]
+        z = torch.zeros(b, self.config.latent_dim, device=obs["qpos"].device)  # z = 0 at inference
+        return self.unnorm_action(self.decode(obs, z))  # (B, k, D)

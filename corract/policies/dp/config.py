@@ -21,7 +21,7 @@ class DPConfig:
     pooling: Literal["spatial_softmax", "avg"] = "spatial_softmax"
     n_keypoints: int = 32
     backbone_layers: int = 4
-    backbone_norm: Literal["batch", "group", "frozen_batch"] = "group"
+    backbone_norm: Literal["batch", "group"] = "group"
     backbone_weights: str | None = None
     # noise scheduler (own implementation, corract/nn/schedulers.py)
     num_train_timesteps: int = 100

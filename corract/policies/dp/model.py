@@ -1,13 +1,198 @@
-"""Diffusion Policy (being written)."""
+"""Diffusion Policy (CNN variant, Chi et al. 2023), as real-stanford/diffusion_policy builds it.
+
+Observation encoder: one ResNet-18 per camera with GroupNorm, then spatial-softmax keypoints
+(robomimic / diffusion_policy; `pooling: avg` for global average pooling), a Linear + ReLU; the
+features of n_obs_steps = 2 frames (t - gap and t) and the normalised qpos at both form the global
+condition of a ConditionalUnet1D. Trained to predict the noise (epsilon) of DDPM with 100 steps;
+inference runs `num_inference_steps` of DDPM (default 100) or DDIM from pure noise with the EMA
+weights and predicts `horizon` actions starting at t, of which `n_action_steps` are executed
+before predicting again (no temporal aggregation, as in diffusion_policy).
+
+EMA: diffusion_policy's EMAModel power schedule, decay = 1 - (1 + step / inv_gamma) ^ -power,
+clamped to [min_decay, max_decay] (0 at the first step, i.e. a copy).
+"""
 
 from __future__ import annotations
 
-from torch import nn
+import copy
+from typing import Any
 
+import torch
+from torch import Tensor, nn
+
+from corract.config import InferenceConfig
+from corract.nn.resnet import ResNetBackbone
+from corract.nn.schedulers import NoiseScheduler
+from corract.nn.unet1d import ConditionalUnet1D
+from corract.policies.base import Policy, PolicyFeatures
 from corract.policies.dp.config import DPConfig
 from corract.policies.registry import register_policy
 
 
+class SpatialSoftmax(nn.Module):
+    """(B, C, H, W) -> (B, 2K): expected (x, y) in [-1, 1] of K learned keypoint heat maps."""
+
+    def __init__(self, in_ch: int, height: int, width: int, n_keypoints: int) -> None:
+        super().__init__()
+        self.keypoints = nn.Conv2d(in_ch, n_keypoints, 1)
+        ys, xs = torch.meshgrid(
+            torch.linspace(-1, 1, height), torch.linspace(-1, 1, width), indexing="ij"
+        )
+        self.register_buffer(
+            "grid", torch.stack((xs, ys), -1).view(height * width, 2), persistent=False
+        )
+
+    def forward(self, x: Tensor) -> Tensor:
+        b = x.shape[0]
+        heat = self.keypoints(x).flatten(2).softmax(-1)  # (B, K, HW)
+        return (heat @ self.grid).view(b, -1)  # (B, K, 2) -> (B, 2K)
+
+
+class DPNet(nn.Module):
+    """The trainable networks (observation encoder + U-Net); EMA keeps a copy of this."""
+
+    def __init__(self, c: DPConfig, f: PolicyFeatures) -> None:
+        super().__init__()
+        self.cameras = f.cameras
+        self.backbones = nn.ModuleDict(
+            {
+                cam: ResNetBackbone(c.backbone_layers, c.backbone_norm, c.backbone_weights)
+                for cam in f.cameras
+            }
+        )
+        bb = self.backbones[f.cameras[0]]
+        h, w = bb.output_hw(f.image_height, f.image_width)
+        feat = 2 * c.n_keypoints
+        self.pools = nn.ModuleDict()
+        for cam in f.cameras:
+            if c.pooling == "spatial_softmax":
+                pool: nn.Module = SpatialSoftmax(bb.num_channels, h, w, c.n_keypoints)
+                fin = feat
+            else:
+                pool, fin = nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten()), bb.num_channels
+            self.pools[cam] = nn.Sequential(pool, nn.Linear(fin, feat), nn.ReLU())
+        self.obs_dim = len(f.cameras) * feat + f.state_dim
+        self.unet = ConditionalUnet1D(
+            f.action_dim,
+            c.n_obs_steps * self.obs_dim,
+            list(c.down_dims),
+            c.kernel_size,
+            c.n_groups,
+            c.diffusion_step_embed_dim,
+        )
+
+    def encode(self, images: dict[str, Tensor], qpos: Tensor) -> Tensor:
+        """images {cam: (B*n_obs, 3, H, W) normalised}, qpos (B, n_obs, D) -> (B, n_obs*obs_dim)."""
+        b, n_obs = qpos.shape[:2]
+        feats = [
+            self.pools[c](self.backbones[c](images[c])).view(b, n_obs, -1) for c in self.cameras
+        ]
+        return torch.cat((*feats, qpos), dim=-1).flatten(1)  # (B, n_obs * obs_dim)
+
+
 @register_policy("dp", DPConfig)
-class DiffusionPolicy(nn.Module):
+class DiffusionPolicy(Policy):
     name = "dp"
+
+    def __init__(
+        self,
+        config: DPConfig,
+        features: PolicyFeatures | dict[str, Any],
+        stats: dict[str, Any] | None,
+        inference: InferenceConfig | None = None,
+    ) -> None:
+        super().__init__(config, features, stats, inference)
+        c = config
+        if c.horizon > self.features.chunk_size:
+            raise ValueError(
+                f"policy.dp.horizon ({c.horizon}) exceeds the chunk size served by the data "
+                f"(data.chunk_size = {self.features.chunk_size})"
+            )
+        self.model = DPNet(c, self.features)
+        self.ema_model: DPNet | None = None
+        if c.use_ema:
+            self.ema_model = copy.deepcopy(self.model).requires_grad_(False)
+        self.register_buffer("ema_step", torch.zeros((), dtype=torch.long))
+        self.scheduler = NoiseScheduler(
+            c.num_train_timesteps,
+            c.beta_schedule,
+            c.scheduler,
+            c.clip_sample,
+            c.clip_sample_range,
+            c.beta_start,
+            c.beta_end,
+        )
+        self.scheduler.set_timesteps(c.num_inference_steps)
+
+    @property
+    def prev_cameras(self) -> tuple[str, ...]:
+        return self.features.cameras if self.config.n_obs_steps == 2 else ()
+
+    def _cond(self, net: DPNet, obs: dict[str, Any]) -> Tensor:
+        cams = self.features.cameras
+        self.check_images(obs["images"], cams, "images")
+        if self.config.n_obs_steps == 2:
+            if "prev_images" not in obs or "prev_qpos" not in obs:
+                raise KeyError("prev_images / prev_qpos: policy dp with n_obs_steps 2 needs them")
+            self.check_images(obs["prev_images"], cams, "prev_images")
+            # (B*2, 3, H, W) ordered [b0: t-gap, t; b1: t-gap, t; ...]
+            imgs = {
+                c: torch.stack((obs["prev_images"][c], obs["images"][c]), 1).flatten(0, 1)
+                for c in cams
+            }
+            qpos = torch.stack((obs["prev_qpos"], obs["qpos"]), 1)  # (B, 2, D)
+        else:
+            imgs = {c: obs["images"][c] for c in cams}
+            qpos = obs["qpos"][:, None]  # (B, 1, D)
+        imgs = {c: self.norm_image(v) for c, v in imgs.items()}
+        return net.encode(imgs, self.norm_qpos(qpos))
+
+    def compute_loss(self, batch: dict[str, Any]) -> dict[str, Tensor]:
+        hz = self.config.horizon
+        x0 = self.norm_action(batch["action"][:, :hz])  # (B, Hz, D)
+        valid = (~batch["action_is_pad"][:, :hz].bool()).unsqueeze(-1).to(x0.dtype)  # (B, Hz, 1)
+        cond = self._cond(self.model, batch)
+        noise = torch.randn_like(x0)
+        t = torch.randint(0, self.scheduler.T, (x0.shape[0],), device=x0.device)
+        pred = self.model.unet(self.scheduler.add_noise(x0, noise, t), t, cond)
+        mse = ((pred - noise).pow(2) * valid).sum() / (valid.sum() * x0.shape[-1]).clamp(min=1)
+        return {"loss": mse, "mse": mse.detach()}
+
+    @torch.no_grad()
+    def predict_action_chunk(self, obs: dict[str, Any]) -> Tensor:
+        """Sample `horizon` actions starting at t: (B, horizon, D), unnormalised."""
+        net = self.ema_model if self.ema_model is not None else self.model
+        cond = self._cond(net, obs)
+        b, d = cond.shape[0], self.features.action_dim
+        x = torch.randn(b, self.config.horizon, d, device=cond.device)
+        for t in self.scheduler.timesteps.tolist():
+            ts = torch.full((b,), t, device=cond.device, dtype=torch.long)
+            x = self.scheduler.step(net.unet(x, ts, cond), t, x)
+        return self.unnorm_action(x)
+
+    @torch.no_grad()
+    def select_action(self, obs: dict[str, Any]) -> Tensor:
+        """Execute n_action_steps of each predicted horizon (no temporal aggregation)."""
+        if not self._queue:
+            chunk = self.predict_action_chunk(obs)
+            self._queue.extend(chunk[:, i] for i in range(self.config.n_action_steps))
+        return self._queue.popleft()
+
+    def ema_decay(self, step: int) -> float:
+        c = self.config
+        s = max(0, step - c.ema_update_after_step - 1)
+        if s <= 0:
+            return 0.0
+        value = 1 - (1 + s / c.ema_inv_gamma) ** -c.ema_power
+        return max(c.ema_min_decay, min(value, c.ema_max_decay))
+
+    @torch.no_grad()
+    def on_train_step_end(self) -> None:
+        if self.ema_model is None:
+            return
+        decay = self.ema_decay(int(self.ema_step))
+        for ema_p, p in zip(self.ema_model.parameters(), self.model.parameters(), strict=True):
+            ema_p.mul_(decay).add_(p.detach(), alpha=1 - decay)
+        for ema_b, b in zip(self.ema_model.buffers(), self.model.buffers(), strict=True):
+            ema_b.copy_(b)  # BatchNorm statistics (if any) are copied, as diffusion_policy does
+        self.ema_step += 1

@@ -1,0 +1,231 @@
+"""The policy interface every policy implements, its input features and normalisation.
+
+Batches (training) and observations (inference) are dicts of RAW values (see the data contract):
+`qpos` (B, D), `prev_qpos` (B, D), `images` {cam: uint8 (B, 3, H, W)}, `prev_images` {cam: ...}
+for `policy.prev_cameras`, and for training `action` (B, k, D), `action_is_pad` bool (B, k).
+Policies normalise qpos/action with mean/std buffers and images /255 then with ImageNet mean/std.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from corract.config import InferenceConfig
+from corract.policies.aggregation import TemporalAggregator
+from sim.config import CAMERA_NAMES
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+STAT_KEYS = ("qpos_mean", "qpos_std", "action_mean", "action_std")
+
+
+@dataclass(frozen=True)
+class PolicyFeatures:
+    """Shared input/output facts, from the DataModule (never duplicated in policy configs)."""
+
+    cameras: tuple[str, ...]
+    image_height: int
+    image_width: int
+    state_dim: int
+    action_dim: int
+    chunk_size: int
+    correlation_camera: str
+    fps: float
+
+    def __post_init__(self) -> None:
+        cams = tuple(self.cameras)
+        object.__setattr__(self, "cameras", cams)
+        if not cams or set(cams) - set(CAMERA_NAMES) or len(set(cams)) != len(cams):
+            raise ValueError(
+                f"features.cameras: expected distinct names from {CAMERA_NAMES}, got {cams}"
+            )
+        if list(cams) != [c for c in CAMERA_NAMES if c in cams]:
+            raise ValueError(f"features.cameras: expected the order of {CAMERA_NAMES}, got {cams}")
+        if self.correlation_camera not in cams:
+            raise ValueError(
+                f"features.correlation_camera: {self.correlation_camera!r} is not among {cams}"
+            )
+        for name in ("image_height", "image_width", "state_dim", "action_dim", "chunk_size"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"features.{name}: expected a positive integer")
+        if self.fps <= 0:
+            raise ValueError("features.fps: expected a positive number")
+
+    @classmethod
+    def from_any(cls, features: PolicyFeatures | dict[str, Any]) -> PolicyFeatures:
+        if isinstance(features, PolicyFeatures):
+            return features
+        known = {f.name for f in dataclasses.fields(cls)}
+        missing = sorted(known - set(features))
+        if missing:
+            raise ValueError(f"features: missing key(s) {missing}")
+        return cls(**{k: features[k] for k in known})
+
+
+def _stat(stats: dict[str, Any] | None, key: str, dim: int, default: float) -> Tensor:
+    if stats is None:
+        return torch.full((dim,), default)
+    if key not in stats:
+        raise ValueError(f"stats: missing {key!r}; expected keys {STAT_KEYS}")
+    t = torch.as_tensor(np.asarray(stats[key], dtype=np.float32))
+    if t.shape != (dim,):
+        raise ValueError(f"stats[{key!r}]: expected shape ({dim},), got {tuple(t.shape)}")
+    if key.endswith("_std") and bool((t <= 0).any()):
+        raise ValueError(f"stats[{key!r}]: std must be positive")
+    return t
+
+
+class Policy(nn.Module):
+    """Base class: normalisation buffers, inference bookkeeping, optimiser groups.
+
+    Subclasses implement `compute_loss` and `predict_action_chunk` (and may override
+    `select_action`, `prev_cameras`, `reset`, `on_train_step_end`).
+    """
+
+    name: str = ""
+
+    def __init__(
+        self,
+        config: Any,
+        features: PolicyFeatures | dict[str, Any],
+        stats: dict[str, Any] | None,
+        inference: InferenceConfig | None = None,
+    ) -> None:
+        super().__init__()
+        self.config = config
+        self.features = PolicyFeatures.from_any(features)
+        self.inference = inference or InferenceConfig()
+        f = self.features
+        self.register_buffer("qpos_mean", _stat(stats, "qpos_mean", f.state_dim, 0.0))
+        self.register_buffer("qpos_std", _stat(stats, "qpos_std", f.state_dim, 1.0))
+        self.register_buffer("action_mean", _stat(stats, "action_mean", f.action_dim, 0.0))
+        self.register_buffer("action_std", _stat(stats, "action_std", f.action_dim, 1.0))
+        self.register_buffer(
+            "img_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False
+        )
+        self.register_buffer(
+            "img_std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False
+        )
+        self._queue: deque[Tensor] = deque()
+        self._aggregator = TemporalAggregator(
+            f.chunk_size, self.inference.agg_k, self.inference.agg_convention
+        )
+
+    # ----- normalisation -------------------------------------------------------------------
+    def stats(self) -> dict[str, list[float]]:
+        return {k: getattr(self, k).tolist() for k in STAT_KEYS}
+
+    def norm_qpos(self, q: Tensor) -> Tensor:
+        return (q - self.qpos_mean) / self.qpos_std
+
+    def norm_action(self, a: Tensor) -> Tensor:
+        return (a - self.action_mean) / self.action_std
+
+    def unnorm_action(self, a: Tensor) -> Tensor:
+        return a * self.action_std + self.action_mean
+
+    def norm_image(self, img: Tensor) -> Tensor:
+        """uint8 (B, 3, H, W) -> float, /255 then ImageNet mean/std."""
+        if img.dim() != 4 or img.shape[1] != 3:
+            raise ValueError(f"images: expected (B, 3, H, W), got {tuple(img.shape)}")
+        x = img.to(self.img_mean.dtype) / 255.0 if img.dtype == torch.uint8 else img.float()
+        return (x - self.img_mean) / self.img_std
+
+    def check_images(self, images: dict[str, Tensor], cams: tuple[str, ...], key: str) -> None:
+        missing = [c for c in cams if c not in images]
+        if missing:
+            raise KeyError(f"{key}: missing camera(s) {missing}; policy {self.name} needs {cams}")
+        h, w = self.features.image_height, self.features.image_width
+        for c in cams:
+            if tuple(images[c].shape[-2:]) != (h, w):
+                raise ValueError(
+                    f"{key}[{c}]: expected images of {h}x{w}, got {tuple(images[c].shape[-2:])}"
+                )
+
+    # ----- interface -----------------------------------------------------------------------
+    @property
+    def prev_cameras(self) -> tuple[str, ...]:
+        """Cameras whose frame at t - gap the policy needs (`prev_images`)."""
+        return ()
+
+    def compute_loss(self, batch: dict[str, Any]) -> dict[str, Tensor]:
+        raise NotImplementedError
+
+    def predict_action_chunk(self, obs: dict[str, Any]) -> Tensor:
+        raise NotImplementedError
+
+    @torch.no_grad()
+    def select_action(self, obs: dict[str, Any]) -> Tensor:
+        """The action to execute now, (B, D): temporal aggregation or a queue of n_action_steps."""
+        if self.inference.temporal_agg:
+            return self._aggregator(self.predict_action_chunk(obs))
+        if not self._queue:
+            chunk = self.predict_action_chunk(obs)  # (B, k, D)
+            n = min(self.inference.n_action_steps, chunk.shape[1])
+            self._queue.extend(chunk[:, i] for i in range(n))
+        return self._queue.popleft()
+
+    def reset(self) -> None:
+        """Forget inference history (call at the start of every episode)."""
+        self._queue.clear()
+        self._aggregator.reset()
+
+    def on_train_step_end(self) -> None:
+        """Hook after each optimiser step (DP updates its EMA here)."""
+
+    def param_groups(self, lr: float, lr_backbone: float, weight_decay: float) -> list[dict]:
+        """AdamW groups: parameters under a `backbones` module get `lr_backbone`."""
+        backbone, rest = [], []
+        for name, p in self.named_parameters():
+            if not p.requires_grad:
+                continue
+            (
+                backbone if ".backbones." in f".{name}" or name.startswith("backbones.") else rest
+            ).append(p)
+        groups = [{"params": rest, "lr": lr, "weight_decay": weight_decay, "name": "main"}]
+        if backbone:
+            groups.append(
+                {
+                    "params": backbone,
+                    "lr": lr_backbone,
+                    "weight_decay": weight_decay,
+                    "name": "backbone",
+                }
+            )
+        return groups
+
+
+def make_policy(
+    name: str,
+    config: Any,
+    features: PolicyFeatures | dict[str, Any],
+    stats: dict[str, Any] | None,
+    inference: InferenceConfig | None = None,
+    pretrained: bool = True,
+) -> Policy:
+    """Build the registered policy `name`.
+
+    Args:
+        pretrained: load `config.backbone_weights` if set (False when a checkpoint's state_dict
+            will overwrite them anyway, see `load_policy`).
+    """
+    from corract.policies.registry import get_policy_entry
+
+    entry = get_policy_entry(name)
+    if not isinstance(config, entry.config_cls):
+        raise TypeError(
+            f"policy {name}: expected a {entry.config_cls.__name__}, got {type(config)}"
+        )
+    run_config = config
+    if not pretrained and getattr(config, "backbone_weights", None):
+        run_config = dataclasses.replace(config, backbone_weights=None)
+    policy = entry.policy_cls(run_config, features, stats, inference)
+    policy.config = config
+    return policy

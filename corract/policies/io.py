@@ -1,0 +1,89 @@
+"""Policy files: tensors and primitives only, so they load with `torch.load(weights_only=True)`."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from corract.config import InferenceConfig
+from corract.policies.base import Policy, PolicyFeatures, make_policy
+from corract.schema import ConfigError, build
+
+FORMAT_VERSION = 1
+
+
+def _plain(value: Any) -> Any:
+    # tuples -> lists so the file round-trips through the schema builder
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def policy_payload(policy: Policy, extra: dict | None = None) -> dict[str, Any]:
+    """The dict written by `save_policy` (also usable inside a Lightning checkpoint)."""
+    return {
+        "format_version": FORMAT_VERSION,
+        "policy": policy.name,
+        "config": _plain(dataclasses.asdict(policy.config)),
+        "features": _plain(dataclasses.asdict(policy.features)),
+        "stats": policy.stats(),
+        "inference": _plain(dataclasses.asdict(policy.inference)),
+        "state_dict": {k: v.detach().cpu() for k, v in policy.state_dict().items()},
+        "extra": extra or {},
+    }
+
+
+def save_policy(policy: Policy, path: str | os.PathLike, extra: dict | None = None) -> Path:
+    """Write `policy` to `path` atomically (temporary file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        torch.save(policy_payload(policy, extra), tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def policy_from_payload(payload: Any, where: str, map_location: Any = "cpu") -> Policy:
+    """Rebuild a policy from a `policy_payload` dict; errors name `where`."""
+    from corract.policies.registry import policy_config_cls
+
+    need = ("policy", "config", "features", "stats", "inference", "state_dict")
+    if not isinstance(payload, dict) or any(k not in payload for k in need):
+        got = sorted(payload) if isinstance(payload, dict) else type(payload).__name__
+        raise ValueError(f"{where}: not a corract policy file (expected keys {need}, got {got})")
+    name = payload["policy"]
+    try:
+        config = build(policy_config_cls(name), payload["config"], f"{where}: config")
+        inference = build(InferenceConfig, payload["inference"], f"{where}: inference")
+        features = PolicyFeatures.from_any(payload["features"])
+    except (KeyError, ConfigError, ValueError, TypeError) as err:
+        raise ValueError(f"{where}: {err}") from None
+    policy = make_policy(name, config, features, payload["stats"], inference, pretrained=False)
+    try:
+        policy.load_state_dict(payload["state_dict"], strict=True)
+    except RuntimeError as err:
+        raise ValueError(f"{where}: state_dict does not fit policy {name!r}: {err}") from None
+    return policy.to(map_location) if map_location is not None else policy
+
+
+def load_policy(path: str | os.PathLike, map_location: Any = "cpu") -> Policy:
+    """Load a file written by `save_policy` (weights_only, so no code runs from the file)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: policy file not found")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # zip / unpickling errors have many types
+        raise ValueError(f"{path}: cannot read as a torch file with weights_only ({err})") from None
+    policy = policy_from_payload(payload, str(path), map_location)
+    policy.eval()
+    return policy

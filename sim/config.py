@@ -28,6 +28,17 @@ class SimConfig:
     rest_speed: float = 0.001  # m/s: the target counts as at rest below this speed
     rest_hold_seconds: float = 1.0  # ... held for this long
     target_speed_range: tuple[float, float] = (0.006, 0.012)  # m/s, paper: 0.6-1.2 cm/s
+    # Start region of the workpiece centre (m, world) and the cone of its initial heading: the
+    # direction of motion is -x (toward the arm) turned by up to +-heading_cone_deg.
+    target_start_x: tuple[float, float] = (0.45, 0.55)
+    target_start_y: tuple[float, float] = (-0.08, 0.08)
+    heading_cone_deg: float = 20.0
+    target_yaw_range_deg: float = 30.0  # initial yaw of the workpiece: uniform in +-this
+    # The target is lost (episode ends) when the stage leaves this box (m, world).
+    workspace_x: tuple[float, float] = (0.15, 0.8)
+    workspace_y: tuple[float, float] = (-0.3, 0.3)
+    # Stabilise real two-finger grasps with a force-limited fixed constraint (see sim/platform.py).
+    grasp_constraint: bool = True
 
     def __post_init__(self) -> None:
         if self.physics_hz <= 0 or self.control_hz <= 0:
@@ -52,6 +63,12 @@ class SimConfig:
         lo, hi = self.target_speed_range
         if not 0 < lo <= hi:
             raise ValueError(f"target_speed_range must satisfy 0 < low <= high, got {lo}, {hi}")
+        for name in ("target_start_x", "target_start_y", "workspace_x", "workspace_y"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ValueError(f"{name} must satisfy low <= high, got {lo}, {hi}")
+        if not 0.0 <= self.heading_cone_deg <= 90.0:
+            raise ValueError(f"heading_cone_deg must be in [0, 90], got {self.heading_cone_deg}")
 
     @property
     def control_dt(self) -> float:

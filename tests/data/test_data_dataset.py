@@ -1,0 +1,112 @@
+"""Samples equal the source episodes; the split is by episode and seeded; memory == disk."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from corract.config import DataConfig
+from corract.data import read_episode
+from corract.data.dataset import PairsDataModule, PairsDataset, split_episodes
+from corract.data.ingest import ingest
+from corract.data.pairs import build_pairs
+from sim.config import CAMERA_NAMES
+
+K, GAP = 4, 2
+
+
+@pytest.fixture
+def pairs(episodes: list[Path], tmp_path: Path) -> Path:
+    store = ingest([episodes[0].parent], tmp_path / "s.zarr", progress=False)
+    cfg = DataConfig(image_height=32, image_width=40, chunk_size=K, pair_gap=GAP)  # no resize
+    return build_pairs(store, tmp_path / "p.zarr", cfg, progress=False)
+
+
+@pytest.mark.parametrize("in_memory", [False, True])
+def test_samples_equal_source_episodes(pairs: Path, episodes: list[Path], in_memory: bool) -> None:
+    ds = PairsDataset(pairs, prev_cameras=("global_front",), in_memory=in_memory)
+    sources = [read_episode(p) for p in episodes]
+    assert len(ds) == sum(len(ep.qpos) for ep in sources)
+    for i in range(len(ds)):
+        item = ds[i]
+        ep = sources[int(item["episode_index"])]
+        t = int(item["frame_index"])
+        T = len(ep.qpos)
+        p = max(t - GAP, 0)
+        np.testing.assert_array_equal(item["qpos"].numpy(), ep.qpos[t])
+        np.testing.assert_array_equal(item["prev_qpos"].numpy(), ep.qpos[p])
+        for cam in CAMERA_NAMES:
+            img = item["images"][cam]
+            assert img.dtype == torch.uint8 and img.shape == (3, 32, 40)
+            np.testing.assert_array_equal(img.permute(1, 2, 0).numpy(), ep.images[cam][t])
+        assert list(item["prev_images"]) == ["global_front"]
+        prev = item["prev_images"]["global_front"].permute(1, 2, 0).numpy()
+        np.testing.assert_array_equal(prev, ep.images["global_front"][p])
+        steps = np.minimum(np.arange(t, t + K), T - 1)
+        assert item["action"].dtype == torch.float32 and item["action"].shape == (K, 7)
+        np.testing.assert_array_equal(item["action"].numpy(), ep.action[steps])
+        assert item["action_is_pad"].tolist() == (np.arange(t, t + K) > T - 1).tolist()
+
+
+def test_item_dtypes_and_empty_prev(pairs: Path) -> None:
+    item = PairsDataset(pairs, indices=[3])[0]
+    assert item["prev_images"] == {}
+    assert item["episode_index"].dtype == torch.int64 and item["action_is_pad"].dtype == torch.bool
+    with pytest.raises(ValueError, match="prev_cameras"):
+        PairsDataset(pairs, prev_cameras=("nope",))
+    with pytest.raises(IndexError):
+        PairsDataset(pairs, indices=[10_000])
+
+
+def test_split_is_by_episode_and_seeded() -> None:
+    a_train, a_val = split_episodes(20, 0.2, seed=1)
+    _, b_val = split_episodes(20, 0.2, seed=1)
+    _, c_val = split_episodes(20, 0.2, seed=2)
+    assert a_val.tolist() == b_val.tolist() and a_val.tolist() != c_val.tolist()
+    assert len(a_val) == 4 and sorted([*a_train, *a_val]) == list(range(20))
+    assert len(split_episodes(2, 0.01, 0)[1]) == 1  # at least one val episode
+    assert len(split_episodes(1, 0.5, 0)[1]) == 0 and len(split_episodes(5, 0.0, 0)[1]) == 0
+
+
+def test_datamodule(pairs: Path, lengths: tuple[int, ...]) -> None:
+    dm = PairsDataModule(pairs, 5, 0.25, seed=0, num_workers=0, prev_cameras=("global_front",))
+    assert dm.features == {
+        "cameras": list(CAMERA_NAMES),
+        "image_height": 32,
+        "image_width": 40,
+        "state_dim": 7,
+        "action_dim": 7,
+        "chunk_size": K,
+        "correlation_camera": "global_front",
+        "fps": 10.0,
+    }
+    assert sorted(dm.stats) == ["action_mean", "action_std", "qpos_mean", "qpos_std"]
+    dm.setup("fit")
+    assert dm.cache.in_memory  # tiny cache: 'auto' loads it
+    train_eps = set(dm.train_set.cache.low["episode_index"][dm.train_set.indices].tolist())
+    val_eps = set(dm.val_set.cache.low["episode_index"][dm.val_set.indices].tolist())
+    assert len(val_eps) == 1 and not train_eps & val_eps and len(train_eps | val_eps) == 4
+    assert len(dm.train_set) + len(dm.val_set) == sum(lengths)
+    batches = list(dm.train_dataloader())
+    assert batches[0]["images"]["hand_eye"].shape == (5, 3, 32, 40)
+    assert batches[0]["prev_images"]["global_front"].shape == (5, 3, 32, 40)
+    seen = torch.cat([b["episode_index"] for b in batches]).unique().tolist()
+    assert set(seen) == train_eps
+    again = list(PairsDataModule(pairs, 5, 0.25, 0, 0).train_dataloader())
+    assert torch.equal(again[0]["frame_index"], batches[0]["frame_index"])  # seeded shuffle
+    assert len(list(dm.val_dataloader())) >= 1
+    never = PairsDataModule(pairs, 5, 0.25, 0, 0, in_memory="never")
+    never.setup()
+    assert not never.cache.in_memory
+    assert PairsDataModule(pairs, 5, 0.25, 0, 0, in_memory_max_gb=1e-9).use_memory() is False
+
+
+def test_loader_workers(pairs: Path) -> None:
+    dm = PairsDataModule(pairs, 8, 0.25, seed=0, num_workers=1, in_memory="never")
+    loader = dm.train_dataloader()
+    assert loader.persistent_workers
+    n = sum(len(b["qpos"]) for b in loader)
+    assert n == len(dm.train_set)

@@ -1,0 +1,75 @@
+"""The frame-pair cache: indices with padding at both episode ends, resizing, statistics."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from corract.config import DataConfig
+from corract.data import load_stats
+from corract.data.ingest import ingest, open_store
+from corract.data.pairs import PAIRS_FORMAT, build_pairs, open_pairs, pair_indices
+
+
+def test_pair_indices_pad_both_episode_ends() -> None:
+    ends = np.array([4, 7])  # episodes [0..3], [4..6]
+    idx = pair_indices(ends, gap=2, chunk_size=3)
+    assert idx["prev_index"].tolist() == [0, 0, 0, 1, 4, 4, 4]  # edge-padded at each start
+    assert idx["episode_index"].tolist() == [0, 0, 0, 0, 1, 1, 1]
+    assert idx["frame_index"].tolist() == [0, 1, 2, 3, 0, 1, 2]
+    assert idx["chunk_index"][2].tolist() == [2, 3, 3]  # clamped to the episode's last frame
+    assert idx["chunk_is_pad"][2].tolist() == [False, False, True]
+    assert idx["chunk_index"][3].tolist() == [3, 3, 3]
+    assert idx["chunk_is_pad"][3].tolist() == [False, True, True]
+    assert idx["chunk_index"][4].tolist() == [4, 5, 6]  # never crosses into the next episode
+    assert not idx["chunk_is_pad"][4].any()
+    assert idx["chunk_is_pad"][6].tolist() == [False, True, True]
+    with pytest.raises(ValueError, match="strictly increasing"):
+        pair_indices(np.array([3, 3]), 1, 2)
+
+
+def test_cache_contents(episodes: list[Path], tmp_path: Path) -> None:
+    store_path = ingest([episodes[0].parent], tmp_path / "s.zarr", progress=False)
+    cfg = DataConfig(image_height=16, image_width=20, chunk_size=5, pair_gap=1, std_min=0.05)
+    cache = open_pairs(build_pairs(store_path, tmp_path / "p.zarr", cfg, progress=False))
+    store = open_store(store_path)
+    n = store["meta/episode_ends"][-1]
+    src = store["data/images/global_side"][:]
+    got = cache["images/global_side"][:]
+    assert got.shape == (n, 16, 20, 3) and got.dtype == np.uint8
+    want = cv2.resize(src[5], (20, 16), interpolation=cv2.INTER_AREA)
+    np.testing.assert_array_equal(got[5], want)
+    assert cache["chunk_index"].shape == (n, 5) and cache["chunk_is_pad"].dtype == bool
+    qpos, action = store["data/qpos"][:], store["data/action"][:]
+    stats = load_stats(tmp_path / "p.zarr")
+    assert sorted(stats) == ["action_mean", "action_std", "qpos_mean", "qpos_std"]
+    np.testing.assert_allclose(stats["qpos_mean"], qpos.mean(0), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(stats["action_std"], np.maximum(action.std(0), 0.05), rtol=1e-5)
+    assert stats["qpos_std"].min() >= 0.05 and stats["qpos_std"].dtype == np.float32
+    attrs = dict(cache.attrs)
+    assert attrs["format"] == PAIRS_FORMAT and attrs["source_store"] == str(store_path)
+    assert (attrs["image_height"], attrs["image_width"], attrs["chunk_size"]) == (16, 20, 5)
+    assert attrs["correlation_camera"] == "global_front" and attrs["pair_gap"] == 1
+    assert attrs["source_image_shapes"]["hand_eye"] == [32, 40]
+    assert attrs["scenarios"] == store.attrs["scenarios"] and attrs["fps"] == 10.0
+
+
+def test_std_clip_on_constant_joint(episodes: list[Path], tmp_path: Path) -> None:
+    from corract.data.pairs import compute_stats
+
+    x = np.ones((10, 3), np.float32)
+    stats = compute_stats(x, x, std_min=0.01)
+    assert stats["qpos_std"].tolist() == pytest.approx([0.01] * 3)
+
+
+def test_missing_correlation_camera_is_refused(tmp_path: Path) -> None:
+    from corract.data.synthetic import write_synthetic_episodes
+
+    write_synthetic_episodes(tmp_path / "e", [5], cameras=("hand_eye",), height=16, width=16)
+    store = ingest([tmp_path / "e"], tmp_path / "s.zarr", progress=False)
+    with pytest.raises(ValueError, match="correlation camera 'global_front'"):
+        build_pairs(store, tmp_path / "p.zarr", DataConfig(), progress=False)
+    assert not (tmp_path / "p.zarr").exists()

@@ -52,8 +52,8 @@ def run_expert_episode(scenario: str, seed: int, config: SimConfig) -> dict[str,
     env = sim.make_env(scenario, seed=seed, config=config)
     try:
         obs, info = env.reset(seed=seed)
-        expert = ScriptedExpert(config, seed)
-        expert.reset(obs, info)
+        expert = ScriptedExpert.from_env(env, seed)  # the env's config and gripper range
+        expert.reset(obs, info, seed=seed)
         steps: dict[str, list[np.ndarray]] = {"qpos": [], "qvel": [], "effort": [], "action": []}
         frames: dict[str, list[np.ndarray]] = {cam: [] for cam in config.cameras}
         while True:

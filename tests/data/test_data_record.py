@@ -1,0 +1,89 @@
+"""Recording with the real simulator and expert: determinism across worker counts, dropping."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import corract.data.record as rec
+from corract.config import load_params
+from corract.data import read_episode
+from corract.data.ingest import ingest, open_store
+
+
+@pytest.fixture(scope="module")
+def smoke_sim():
+    return load_params(profile="smoke").sim  # 48x64 images
+
+
+def test_record_is_deterministic_across_worker_counts(tmp_path: Path, smoke_sim, all_files) -> None:
+    kw = dict(episodes=2, seed=7, scenario="standard", config=smoke_sim, keep_failed=True)
+    one = rec.record(tmp_path / "w1", workers=1, episode_seconds=1.5, progress=False, **kw)
+    two = rec.record(tmp_path / "w2", workers=2, episode_seconds=1.5, progress=False, **kw)
+    assert one["episodes"] == two["episodes"]
+    files = sorted(p.name for p in (tmp_path / "w1").iterdir())
+    assert files == ["episode_000000.hdf5", "episode_000001.hdf5", rec.SUMMARY_NAME]
+    for name in files[:2]:
+        a, b = read_episode(tmp_path / "w1" / name), read_episode(tmp_path / "w2" / name)
+        for key in ("qpos", "qvel", "effort", "action"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+        for cam, frames in a.images.items():
+            assert frames.shape == (15, 48, 64, 3)
+            np.testing.assert_array_equal(frames, b.images[cam])
+        assert a.info.seed == 7 + int(name[8:14]) and a.info.scenario["name"] == "standard"
+        assert a.info.fps == smoke_sim.control_hz and a.info.success is not None
+    assert all_files(tmp_path / "w1") == all_files(tmp_path / "w2")  # byte-identical
+    # the episodes differ from each other (seed + i), and ingest accepts the folder
+    e0, e1 = (read_episode(tmp_path / "w1" / n) for n in files[:2])
+    assert not np.array_equal(e0.images["global_front"], e1.images["global_front"])
+    store = open_store(ingest([tmp_path / "w1"], tmp_path / "s.zarr", progress=False))
+    assert store.attrs["n_frames"] == 30 and store.attrs["scenarios"][0]["name"] == "standard"
+
+
+def test_failed_episodes_are_dropped_and_counted(tmp_path: Path, smoke_sim, monkeypatch) -> None:
+    """Odd seeds 'fail' (the real episode, its success flag forced): files keep their attempt
+    number, so dropped episodes leave gaps; the summary lists them."""
+    real = rec.run_expert_episode
+
+    def alternate(scenario, seed, config):
+        ep = real(scenario, seed, config)
+        ep["success"] = seed % 2 == 0
+        return ep
+
+    monkeypatch.setattr(rec, "run_expert_episode", alternate)
+    summary = rec.record(
+        tmp_path / "eps",
+        3,
+        seed=0,
+        scenario="standard",
+        config=smoke_sim,
+        workers=1,
+        episode_seconds=0.5,
+        progress=False,
+    )
+    names = sorted(p.name for p in (tmp_path / "eps").glob("*.hdf5"))
+    assert names == ["episode_000000.hdf5", "episode_000002.hdf5"]
+    assert (summary["kept"], summary["dropped"]) == (2, [1])
+    on_disk = json.loads((tmp_path / "eps" / rec.SUMMARY_NAME).read_text())
+    assert on_disk["dropped"] == [1] and "seconds" not in on_disk
+
+
+def test_all_failed_writes_nothing(tmp_path: Path, smoke_sim, monkeypatch) -> None:
+    real = rec.run_expert_episode
+    monkeypatch.setattr(rec, "run_expert_episode", lambda *a: {**real(*a), "success": False})
+    with pytest.raises(RuntimeError, match="all 1 expert episodes"):
+        rec.record(
+            tmp_path / "eps",
+            1,
+            0,
+            "standard",
+            replace(smoke_sim),
+            workers=1,
+            episode_seconds=0.5,
+            progress=False,
+        )
+    assert list(tmp_path.iterdir()) == []

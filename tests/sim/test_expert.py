@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sim.config import SimConfig
+from sim.expert import ScriptedExpert
 from sim.kinematics import (
     Quintic,
     SmoothTracker,
@@ -14,6 +16,7 @@ from sim.kinematics import (
     tool_pose,
 )
 from sim.piper import JOINT_LOWER, JOINT_UPPER
+from sim.task import masd
 
 TOOL = np.eye(4)
 TOOL[2, 3] = 0.14  # a typical flange -> fingertip offset; the expert calibrates the real one
@@ -121,3 +124,82 @@ def test_quintic_rejects_non_positive_duration(bad: float) -> None:
     z = np.zeros(1)
     with pytest.raises(ValueError, match="duration"):
         Quintic.between(z, z, z, z, z, z, bad)
+
+
+# ---------------------------------------------------------------- the expert's plan (kinematic)
+def _synthetic_info(t: float, centre: np.ndarray, yaw: float, v: np.ndarray) -> dict:
+    """Privileged state of a workpiece with two fins at +-80 mm along its y axis."""
+    feats = []
+    for sign in (1.0, -1.0):
+        p = centre + sign * 0.08 * np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+        feats.append([p[0], p[1], 0.11, yaw + np.pi / 2])
+    return {
+        "time": t,
+        "grasp_features": np.array(feats),
+        "target_pose": np.array([*centre, yaw]),
+        "target_velocity": np.array([v[0], v[1], 0.0]),
+        "grasped": False,
+    }
+
+
+def _kinematic_episode(seed: int, seconds: float = 16.0) -> tuple[ScriptedExpert, np.ndarray, list]:
+    """Let the expert drive a perfectly tracking arm toward a constant-velocity target."""
+    from sim.platform import HOME_Q
+
+    rng = np.random.default_rng(seed)
+    cfg = SimConfig(image_height=48, image_width=64)
+    centre = np.array([rng.uniform(0.45, 0.55), rng.uniform(-0.08, 0.08), 0.05])
+    heading = np.pi + rng.uniform(-0.35, 0.35)
+    v = rng.uniform(0.006, 0.012) * np.array([np.cos(heading), np.sin(heading), 0.0])
+    yaw = rng.uniform(-0.5, 0.5)
+    expert = ScriptedExpert(cfg, seed=seed)
+    info = _synthetic_info(0.0, centre, yaw, v)
+    expert.reset({"qpos": np.append(HOME_Q, 0.07)}, info)
+    targets, errors = [HOME_Q.copy()], []
+    for k in range(round(seconds * cfg.control_hz)):
+        action = expert.act({"qpos": np.append(targets[-1], 0.07)}, info)
+        targets.append(action[:6].astype(float))
+        centre = centre + v * cfg.control_dt
+        info = _synthetic_info((k + 1) * cfg.control_dt, centre, yaw, v)
+        tcp = tool_pose(targets[-1], expert.tool)[:3, 3]
+        errors.append(
+            (info["time"], float(np.linalg.norm(tcp - info["grasp_features"][expert.feature][:3])))
+        )
+    return expert, np.array(targets), errors
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_expert_plan_meets_the_feature_smoothly(seed: int) -> None:
+    expert, q, errors = _kinematic_episode(seed)
+    dt = expert.config.control_dt
+    acc = np.abs(np.diff(q, n=2, axis=0)) / dt**2  # (T-2, 6) accelerations of the targets
+    for j, lim in expert.config.masd_limits.items():
+        i = int(j[1:]) - 1
+        assert acc[:, i].max() <= expert.settings.accel_margin * lim * 1.15  # peak, with margin
+        assert masd(q, dt)[i] < 0.5 * lim  # the expert's own MASD is well under the limit
+    # when the gripper closes the grasp point is on the (moving) feature within 2 mm
+    closing = [
+        e for t, e in errors if expert.t_c <= t <= expert.t_c + expert.settings.close_seconds
+    ]
+    assert closing and max(closing) < 0.002
+
+
+def test_expert_grasp_choice_is_seeded_and_multimodal() -> None:
+    from sim.platform import HOME_Q
+
+    info = _synthetic_info(0.0, np.array([0.5, 0.0, 0.05]), 0.0, np.array([-0.01, 0.0]))
+    obs = {"qpos": np.append(HOME_Q, 0.07)}
+    picks = []
+    for seed in range(12):
+        expert = ScriptedExpert(SimConfig(), seed=seed)
+        expert.reset(obs, info)
+        again = ScriptedExpert(SimConfig(), seed=0)
+        again.reset(obs, info, seed=seed)  # reset(seed=...) re-seeds the choice
+        assert again.feature == expert.feature
+        picks.append(expert.feature)
+    assert set(picks) == {0, 1}
+
+
+def test_expert_act_before_reset_is_an_error() -> None:
+    with pytest.raises(RuntimeError, match="reset"):
+        ScriptedExpert(SimConfig(), seed=0).act({}, {})

@@ -23,7 +23,7 @@ stage leaves `config.workspace_x/y`). `truncated` at `config.max_steps`.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -42,7 +42,7 @@ OBS_BOUND = 1e4  # qvel / effort bounds; the values are clipped into the space
 class CaptureEnv(gym.Env):
     """Catch the free-floating target with the PIPER_X arm (see the module docstring)."""
 
-    metadata = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(
         self,

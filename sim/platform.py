@@ -101,6 +101,7 @@ class Platform:
         self.last_contact_force = np.zeros(2)
         self.gripper_target = GRIPPER_STROKE
         self.joint_targets = HOME_Q.copy()
+        self._ticked = False
         self._state_id = bc.saveState()
 
     # ---------------------------------------------------------------- construction helpers
@@ -148,6 +149,7 @@ class Platform:
         self.stage_velocity = v.copy()
         self._last_stage_v = v.copy()
         self.last_contact_force = np.zeros(2)
+        self._ticked = False  # PyBullet keeps the last episode's motor torques until a tick
         self.set_targets(arm_q, gripper_opening)
 
     def set_targets(self, q: np.ndarray, gripper_opening: float) -> tuple[np.ndarray, float]:
@@ -188,6 +190,7 @@ class Platform:
         bc, stage, xy = self.bc, self.target_id, self._stage_xy
         dt, m = self.dt, self.target_mass
         joints = [*xy, self._bearing]
+        self._ticked = self._ticked or ticks > 0
         for _ in range(ticks):
             bc.setJointMotorControlArray(
                 stage,
@@ -204,7 +207,7 @@ class Platform:
             c, s = np.cos(br[0]), np.sin(br[0])
             f_mount = np.array((c * fx - s * fy, s * fx + c * fy))
             accel = (v - self._last_stage_v) / dt
-            # Newton on the workpiece: m a = F_mount + F_contact, so the contact force is m a - F_mount.
+            # Newton on the workpiece: m a = F_mount + F_contact, so F_contact = m a - F_mount.
             f_contact = m * accel - f_mount
             self.last_contact_force = f_contact
             self._last_stage_v = v
@@ -212,11 +215,14 @@ class Platform:
 
     # ---------------------------------------------------------------- state
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """qpos, qvel, effort (7 each: J1..J6, gripper opening in m / its rate / finger force)."""
+        """qpos, qvel, effort (7 each: J1..J6, gripper opening in m / its rate / finger force).
+
+        Effort is the motor torque (force) of the last physics tick; 0 right after `reset`.
+        """
         states = self.bc.getJointStates(self.arm_id, self.joint_ids + self.finger_ids)
         pos = np.array([s[0] for s in states])
         vel = np.array([s[1] for s in states])
-        eff = np.array([s[3] for s in states])
+        eff = np.array([s[3] for s in states]) if self._ticked else np.zeros(len(states))
         qpos = np.append(pos[:6], pos[6] + pos[7])
         qvel = np.append(vel[:6], vel[6] + vel[7])
         effort = np.append(eff[:6], 0.5 * (eff[6] + eff[7]))
@@ -237,7 +243,7 @@ class Platform:
         return np.array([s[0] for s in self.bc.getJointStates(self.target_id, self._stage_xy)])
 
     def grasp_features(self) -> np.ndarray:
-        """(F, 4): world x, y, z of the grasp point of each fin and the yaw of the closing direction.
+        """(F, 4): world x, y, z of each fin's grasp point and the yaw of the closing direction.
 
         The fins are upright plates; they are taken from above (approach -z) with the fingers
         closing across the fin's thickness, i.e. along the workpiece's y axis (yaw + pi/2).
@@ -299,7 +305,7 @@ class Platform:
         g_link = self.arm_links["gripper_base"]
         gp, gq = self.link_pose(self.arm_id, g_link)
         fp, fq = self.link_pose(self.target_id, feature_link)
-        # The feature's pose in the gripper frame, so the constraint holds the current relative pose.
+        # The feature's pose in the gripper frame: the constraint keeps the current relative pose.
         inv_p, inv_q = bc.invertTransform(gp.tolist(), gq.tolist())
         rel_p, rel_q = bc.multiplyTransforms(inv_p, inv_q, fp.tolist(), fq.tolist())
         com_g = bc.getDynamicsInfo(self.arm_id, g_link)[3]

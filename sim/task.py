@@ -81,7 +81,7 @@ class SuccessCriteria:
 
 
 def rest_hold(speeds: np.ndarray, grasped: np.ndarray, dt: float, rest_speed: float) -> float:
-    """Seconds at the end of a series during which the target was grasped and slower than rest_speed."""
+    """Trailing seconds of a series during which the target was grasped and below rest_speed."""
     ok = (np.asarray(speeds) < rest_speed) & np.asarray(grasped, dtype=bool)
     n = 0
     for flag in ok[::-1]:

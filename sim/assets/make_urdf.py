@@ -38,7 +38,7 @@ from sim.piper import (
 HERE = Path(__file__).resolve().parent
 
 # Motor force limits (N m for J1-J6, N per finger). PIPER's joint motors are rated around tens of
-# N m at the shoulder and a few N m at the wrist; holding the stretched arm needs about 10 N m at J2.
+# N m at the shoulder and a few N m at the wrist; the stretched arm needs about 10 N m at J2.
 JOINT_FORCE = (30.0, 40.0, 30.0, 8.0, 8.0, 5.0)
 FINGER_FORCE = 40.0
 FINGER_VELOCITY = 0.1  # m/s
@@ -158,7 +158,8 @@ def joint_xml(
     if limit is not None:
         lo, hi, effort, vel = limit
         out.append(
-            f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{_f(effort)}" velocity="{_f(vel)}"/>'
+            f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{_f(effort)}" '
+            f'velocity="{_f(vel)}"/>'
         )
     out.append("  </joint>")
     return "\n".join(out)
@@ -198,7 +199,7 @@ def arm_urdf() -> str:
     )
     fx, fy, fz = FINGER_SIZE
     for side, sign in (("left", 1.0), ("right", -1.0)):
-        # The joint value is the finger's distance from the centre line: 0 closed, FINGER_TRAVEL open.
+        # Joint value: the finger's distance from the centre line, 0 closed .. FINGER_TRAVEL open.
         parts.append(
             link_xml(
                 f"finger_{side}",
@@ -305,7 +306,7 @@ def stage_urdf() -> str:
 
 
 def equivalent_inertia() -> dict[str, float]:
-    """Inertia about J1 and J2 (kg m^2) of the arm stretched horizontally along +x at shoulder height.
+    """Inertia (kg m^2) about J1 and J2 of the arm stretched horizontally at shoulder height.
 
     Every moving link is approximated by its box mass at its distance along the stretched chain.
     """

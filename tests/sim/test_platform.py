@@ -1,0 +1,139 @@
+"""The bench's physics: URDF kinematics, compliance law, free glide, joint limits, grasp rule."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from sim.config import SimConfig
+from sim.piper import GRIPPER_STROKE, JOINT_LOWER, JOINT_UPPER, forward_kinematics
+from sim.platform import FEATURE_LINKS, HOME_Q, TOOL_FROM_FLANGE, Platform
+
+# A reachable pose with the tool pointing (almost) straight down, flange y along world +y:
+# its tool point is at about (0.315, 0.0, 0.100).
+GRASP_Q = np.array([0.0, 1.73062929, -1.01738158, 0.0, 0.79406273, 0.0])
+
+
+@pytest.fixture(scope="module")
+def platform():
+    pl = Platform(SimConfig())
+    yield pl
+    pl.close()
+
+
+def test_urdf_link_frames_match_forward_kinematics(platform):
+    rng = np.random.default_rng(0)
+    bc = platform.bc
+    for _ in range(20):
+        q = rng.uniform(JOINT_LOWER, JOINT_UPPER)
+        for j, qi in zip(platform.joint_ids, q, strict=True):
+            bc.resetJointState(platform.arm_id, j, qi)
+        for i, F in enumerate(forward_kinematics(q)):
+            pos, quat = platform.link_pose(platform.arm_id, platform.joint_ids[i])
+            R = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+            assert np.abs(pos - F[:3, 3]).max() < 1e-3
+            assert np.abs(R - F[:3, :3]).max() < 1e-3
+        tcp = platform.tcp_position()
+        np.testing.assert_allclose(tcp, (F @ TOOL_FROM_FLANGE)[:3, 3], atol=1e-3)
+
+
+def test_target_mass_is_documented_range(platform):
+    assert 2.0 <= platform.target_mass <= 3.0
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.9])
+def test_compliance_law_dv_equals_f_dt_over_m(platform, yaw):
+    bc = platform.bc
+    platform.reset(HOME_Q, GRIPPER_STROKE, np.array([0.5, 0.0]), yaw, np.array([-0.01, 0.0]))
+    force, ticks = np.array([6.0, -3.0]), 48
+    link = platform.stage_links["workpiece"]
+    for _ in range(ticks):
+        com = bc.getLinkState(platform.target_id, link)[0]
+        bc.applyExternalForce(platform.target_id, link, (*force, 0.0), com, p.WORLD_FRAME)
+        platform.step_physics(1)
+    dv = platform.target_velocity()[:2] - np.array([-0.01, 0.0])
+    expected = force * ticks * platform.dt / platform.target_mass
+    np.testing.assert_allclose(dv, expected, rtol=0.05)
+
+
+def test_free_glide_keeps_its_velocity(platform):
+    v0 = np.array([-0.009, 0.004])
+    platform.reset(HOME_Q, GRIPPER_STROKE, np.array([0.55, -0.05]), 0.3, v0)
+    x0 = platform.stage_position()
+    platform.step_physics(10 * SimConfig().physics_hz)  # 10 s, no rendering
+    v = platform.target_velocity()[:2]
+    assert np.linalg.norm(v - v0) / np.linalg.norm(v0) < 0.02
+    # it really moved: positions follow the velocity (no teleporting, no stall)
+    np.testing.assert_allclose(platform.stage_position() - x0, v0 * 10.0, rtol=0.02)
+
+
+def test_joint_targets_are_clipped_and_limits_hold(platform):
+    platform.reset(HOME_Q, GRIPPER_STROKE, np.array([0.6, 0.0]), 0.0, np.array([-0.006, 0.0]))
+    q, g = platform.set_targets(JOINT_UPPER + 1.0, 1.0)
+    np.testing.assert_allclose(q, JOINT_UPPER)
+    assert g == GRIPPER_STROKE
+    q, g = platform.set_targets(JOINT_LOWER - 1.0, -1.0)
+    np.testing.assert_allclose(q, JOINT_LOWER)
+    assert g == 0.0
+
+
+def _place_fin_between_fingers(platform, stage_mass: float | None = None, dx: float = 0.0):
+    """Arm at GRASP_Q (open); the left fin's grasp point at the tool point, shifted by dx."""
+    platform.reset(GRASP_Q, GRIPPER_STROKE, np.zeros(2), 0.0, np.zeros(2))
+    tcp = platform.tcp_position()
+    fin = platform.grasp_features()[FEATURE_LINKS.index("handle_left")]
+    centre = platform.target_pose()[:2]
+    xy = tcp[:2] - (fin[:2] - centre) + np.array([dx, 0.0])
+    platform.reset(GRASP_Q, GRIPPER_STROKE, xy, 0.0, np.zeros(2))
+    if stage_mass is not None:
+        platform.target_mass = stage_mass
+
+
+def _close(platform, opening: float, steps: int = 30) -> bool:
+    grasped = False
+    for _ in range(steps):
+        platform.set_targets(GRASP_Q, opening)
+        platform.step_physics(SimConfig().substeps)
+        grasped = platform.update_grasp()
+    return grasped
+
+
+def test_two_finger_grasp_forms_the_constraint_and_opening_releases_it():
+    pl = Platform(SimConfig())
+    try:
+        _place_fin_between_fingers(pl)
+        assert _close(pl, 0.0)
+        assert pl.constraint_id is not None
+        left, right = pl.finger_contacts()
+        assert left & right == {pl.stage_links["handle_left"]}
+        assert not _close(pl, GRIPPER_STROKE, steps=5)
+        assert pl.constraint_id is None
+    finally:
+        pl.close()
+
+
+def test_no_constraint_without_two_finger_contact():
+    pl = Platform(SimConfig())
+    try:
+        # nothing between the fingers: closing on air grasps nothing
+        _place_fin_between_fingers(pl, dx=0.25)
+        assert not _close(pl, 0.0)
+        assert pl.constraint_id is None
+        # one finger pressing on the fin (the stage made immovable so it keeps pressing)
+        _place_fin_between_fingers(pl, stage_mass=1e9)
+        pl.release_grasp()
+        fin_y = pl.grasp_features()[0][1]
+        # shift the target so the fin sits off-centre, touching only the left finger when closed
+        pl.reset(
+            GRASP_Q, GRIPPER_STROKE, pl.target_pose()[:2] + np.array([0.0, 0.022]), 0.0, np.zeros(2)
+        )
+        pl.target_mass = 1e9
+        assert pl.grasp_features()[0][1] == pytest.approx(fin_y + 0.022, abs=1e-6)
+        assert not _close(pl, 0.0)
+        left, right = pl.finger_contacts()
+        assert left and not right
+        assert pl.squeezing()
+        assert pl.constraint_id is None
+    finally:
+        pl.close()

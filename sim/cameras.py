@@ -23,7 +23,7 @@ from sim.config import SimConfig
 
 # Fixed cameras: eye, look-at point (world, m) and vertical field of view (deg).
 GLOBAL_CAMERAS = {
-    "global_front": ((1.05, 0.0, 0.6), (0.3, 0.0, 0.05), 55.0),
+    "global_front": ((1.05, 0.3, 0.72), (0.25, 0.0, 0.12), 50.0),
     "global_side": ((0.35, -0.9, 0.55), (0.35, 0.0, 0.05), 55.0),
 }
 # Hand-eye camera in the flange frame (z = approach): beside the gripper body, looking ahead.
@@ -116,13 +116,16 @@ class Cameras:
             shadow=0,
             renderer=p.ER_TINY_RENDERER,
             flags=p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self.bc._client,
         )
         for name in self.names:
             if name == "hand_eye":
                 view = self._hand_eye_view()
                 ww, wh = self._wh
-                rgba = self.bc.getCameraImage(ww, wh, view, self._wide_proj, **light)[2]
-                wide = np.asarray(rgba, dtype=np.uint8).reshape(wh, ww, 4)[..., :3]
+                rgba = p.getCameraImage(ww, wh, view, self._wide_proj, **light)[2]
+                wide = cv2.cvtColor(
+                    np.asarray(rgba, np.uint8).reshape(wh, ww, 4), cv2.COLOR_RGBA2RGB
+                )
                 img = cv2.remap(
                     wide,
                     self._map1,
@@ -133,10 +136,10 @@ class Cameras:
                 )
             else:
                 view, proj, _ = self._fixed[name]
-                rgba = self.bc.getCameraImage(w, h, view, proj, **light)[2]
-                img = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3]
+                rgba = p.getCameraImage(w, h, view, proj, **light)[2]
+                img = cv2.cvtColor(np.asarray(rgba, np.uint8).reshape(h, w, 4), cv2.COLOR_RGBA2RGB)
             self._views[name] = view
-            out[name] = np.ascontiguousarray(img)
+            out[name] = img
         return out
 
     def project(self, name: str, points: np.ndarray) -> np.ndarray:

@@ -26,13 +26,14 @@ is commanded open; it stands in for the micro-slip PyBullet's friction grasps su
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 import pybullet as p
 from pybullet_utils import bullet_client
 
-from sim.assets.make_urdf import FIN_SIZE, FINGER_FORCE, JOINT_FORCE, TCP_OFFSET
+from sim.assets.make_urdf import FIN_SIZE, FINGER_FORCE, FINGER_VELOCITY, JOINT_FORCE, TCP_OFFSET
 from sim.config import SimConfig
 from sim.piper import GRIPPER_STROKE, JOINT_LOWER, JOINT_UPPER, JOINT_VELOCITY
 
@@ -47,9 +48,26 @@ TOOL_FROM_FLANGE[2, 3] = TCP_OFFSET
 GRASP_DEPTH = 0.02
 GRASP_MIN_FORCE = 0.5  # N per finger
 FINGER_FRICTION = 2.0
-STAGE_FORCE = 2000.0  # N, the stage's velocity loop is stiff
+STAGE_FORCES = (2000.0, 2000.0)  # N, the stage's velocity loop is stiff
+# Force resolution of the mount's F/T sensor (N): smaller readings are solver noise, not contact
+# (a small 6-axis sensor resolves a few mN).
+SENSOR_RESOLUTION = 2e-3
+SOLVER_ITERATIONS = 20  # PyBullet's default is 50; 20 holds the grasp and halves a tick's cost
 POSITION_GAIN = 0.3
 VELOCITY_GAIN = 1.0
+TABLE_RGBA = (0.75, 0.72, 0.66, 1.0)
+MARKERS_XY = (
+    (0.25, 0.25),
+    (0.45, 0.3),
+    (0.7, 0.22),
+    (0.25, -0.25),
+    (0.5, -0.32),
+    (0.72, -0.2),
+    (0.85, 0.0),
+    (0.15, 0.12),
+    (0.15, -0.12),
+)
+MARKER_RGBA = ((0.8, 0.2, 0.2, 1.0), (0.2, 0.3, 0.75, 1.0), (0.85, 0.8, 0.2, 1.0))
 # Default arm pose: elbow up, gripper pointing down over the near workspace, open.
 HOME_Q = np.array([0.0, 1.2, -1.3, 0.0, 1.0, 0.0])
 
@@ -65,10 +83,16 @@ class Platform:
         bc = self.bc
         bc.setGravity(0, 0, -9.81)
         bc.setTimeStep(self.dt)
-        bc.setPhysicsEngineParameter(numSolverIterations=30, deterministicOverlappingPairs=1)
+        bc.setPhysicsEngineParameter(
+            numSolverIterations=SOLVER_ITERATIONS, deterministicOverlappingPairs=1
+        )
         self.table_id = self._make_table()
         self.arm_id = bc.loadURDF(str(ASSETS / "piper_x.urdf"), useFixedBase=True)
         self.target_id = bc.loadURDF(str(ASSETS / "stage.urdf"), useFixedBase=True)
+        # The table never touches the fixed arm base or the mounted stage: skip those pairs.
+        bc.setCollisionFilterPair(self.table_id, self.arm_id, -1, -1, enableCollision=0)
+        for link in range(-1, bc.getNumJoints(self.target_id)):
+            bc.setCollisionFilterPair(self.table_id, self.target_id, -1, link, enableCollision=0)
         self.arm_joints = self._joint_map(self.arm_id)
         self.arm_links = self._link_map(self.arm_id)
         self.stage_joints = self._joint_map(self.target_id)
@@ -96,6 +120,8 @@ class Platform:
                 frictionAnchor=1,
             )
         self.constraint_id: int | None = None
+        # Holds the stage still (compliance off): for calibration and tests, never in episodes.
+        self.stage_locked = False
         self.stage_velocity = np.zeros(2)
         self._last_stage_v = np.zeros(2)
         self.last_contact_force = np.zeros(2)
@@ -116,12 +142,24 @@ class Platform:
         }
 
     def _make_table(self) -> int:
-        """A table top (z <= 0) with a checker texture so cameras see motion against it."""
+        """The table top (z <= 0) with coloured floor markers.
+
+        The markers give the cameras (the hand-eye one above all) fixed references to see motion
+        against. (TinyRenderer maps a texture onto a box as one texel here, and a tiled table
+        shows gaps far away, so the markers are a few small plates.) No walls: a backdrop that
+        fills the views doubles TinyRenderer's cost, so the background is the renderer's void.
+        """
         bc = self.bc
         half = (0.6, 0.6, 0.01)
         col = bc.createCollisionShape(p.GEOM_BOX, halfExtents=half)
-        vis = bc.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=(0.75, 0.72, 0.66, 1))
-        return bc.createMultiBody(0.0, col, vis, basePosition=(0.4, 0.0, -half[2]))
+        vis = bc.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=TABLE_RGBA)
+        table = bc.createMultiBody(0.0, col, vis, basePosition=(0.4, 0.0, -half[2]))
+        for k, (x, y) in enumerate(MARKERS_XY):
+            v = bc.createVisualShape(
+                p.GEOM_BOX, halfExtents=(0.03, 0.03, 0.001), rgbaColor=MARKER_RGBA[k % 3]
+            )
+            bc.createMultiBody(0.0, -1, v, basePosition=(x, y, 0.001))
+        return table
 
     # ---------------------------------------------------------------- episode state
     def reset(
@@ -136,6 +174,7 @@ class Platform:
         bc = self.bc
         bc.restoreState(self._state_id)
         self.release_grasp()
+        self.stage_locked = False
         arm_q = np.clip(np.asarray(arm_q, float), JOINT_LOWER, JOINT_UPPER)
         for j, q in zip(self.joint_ids, arm_q, strict=True):
             bc.resetJointState(self.arm_id, j, q, 0.0)
@@ -170,13 +209,15 @@ class Platform:
                 positionGain=POSITION_GAIN,
                 velocityGain=VELOCITY_GAIN,
             )
-        bc.setJointMotorControlArray(
-            self.arm_id,
-            self.finger_ids,
-            p.POSITION_CONTROL,
-            targetPositions=[g / 2, g / 2],
-            forces=[FINGER_FORCE, FINGER_FORCE],
-        )
+        for j in self.finger_ids:  # both fingers get the same target: driven as one
+            bc.setJointMotorControl2(
+                self.arm_id,
+                j,
+                p.POSITION_CONTROL,
+                targetPosition=g / 2,
+                force=FINGER_FORCE,
+                maxVelocity=FINGER_VELOCITY,
+            )
         self.joint_targets, self.gripper_target = q, g
         return q, g
 
@@ -186,32 +227,49 @@ class Platform:
 
     # ---------------------------------------------------------------- physics
     def step_physics(self, ticks: int) -> None:
-        """Advance `ticks` physics steps with the active-compliance law; no rendering."""
-        bc, stage, xy = self.bc, self.target_id, self._stage_xy
-        dt, m = self.dt, self.target_mass
+        """Advance `ticks` physics steps with the active-compliance law; no rendering.
+
+        Plain floats and direct `pybullet` calls (no BulletClient indirection) inside the loop:
+        it runs `physics_hz` times a second.
+        """
+        cid, stage, xy = self.client, self.target_id, self._stage_xy
+        motors, step, states = p.setJointMotorControlArray, p.stepSimulation, p.getJointStates
+        dt, m, res = self.dt, self.target_mass, SENSOR_RESOLUTION
         joints = [*xy, self._bearing]
+        vx, vy = (float(x) for x in self.stage_velocity)
+        lvx, lvy = (float(x) for x in self._last_stage_v)
+        fcx = fcy = 0.0
+        sent = None
         self._ticked = self._ticked or ticks > 0
         for _ in range(ticks):
-            bc.setJointMotorControlArray(
-                stage,
-                xy,
-                p.VELOCITY_CONTROL,
-                targetVelocities=self.stage_velocity.tolist(),
-                forces=[STAGE_FORCE, STAGE_FORCE],
-            )
-            bc.stepSimulation()
-            sx, sy, br = bc.getJointStates(stage, joints)
-            v = np.array((sx[1], sy[1]))
+            if sent != (vx, vy):  # the motor keeps its target; re-send only a changed velocity
+                motors(
+                    stage,
+                    xy,
+                    p.VELOCITY_CONTROL,
+                    targetVelocities=(vx, vy),
+                    forces=STAGE_FORCES,
+                    physicsClientId=cid,
+                )
+                sent = (vx, vy)
+            step(physicsClientId=cid)
+            sx, sy, br = states(stage, joints, physicsClientId=cid)
+            ax, ay = (sx[1] - lvx) / dt, (sy[1] - lvy) / dt
+            lvx, lvy = sx[1], sy[1]
             # Sensor: force of the mount on the workpiece in the bearing's child (yawed) frame.
             fx, fy = br[2][0], br[2][1]
-            c, s = np.cos(br[0]), np.sin(br[0])
-            f_mount = np.array((c * fx - s * fy, s * fx + c * fy))
-            accel = (v - self._last_stage_v) / dt
+            c, s = math.cos(br[0]), math.sin(br[0])
             # Newton on the workpiece: m a = F_mount + F_contact, so F_contact = m a - F_mount.
-            f_contact = m * accel - f_mount
-            self.last_contact_force = f_contact
-            self._last_stage_v = v
-            self.stage_velocity = self.stage_velocity + f_contact * dt / m
+            fcx = m * ax - (c * fx - s * fy)
+            fcy = m * ay - (s * fx + c * fy)
+            if self.stage_locked:
+                vx = vy = 0.0
+            elif fcx * fcx + fcy * fcy > res * res:  # below the sensor's resolution: no force
+                vx += fcx * dt / m
+                vy += fcy * dt / m
+        self.stage_velocity = np.array((vx, vy))
+        self._last_stage_v = np.array((lvx, lvy))
+        self.last_contact_force = np.array((fcx, fcy))
 
     # ---------------------------------------------------------------- state
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

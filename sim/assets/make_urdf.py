@@ -41,7 +41,7 @@ HERE = Path(__file__).resolve().parent
 # N m at the shoulder and a few N m at the wrist; the stretched arm needs about 10 N m at J2.
 JOINT_FORCE = (30.0, 40.0, 30.0, 8.0, 8.0, 5.0)
 FINGER_FORCE = 40.0
-FINGER_VELOCITY = 0.1  # m/s
+FINGER_VELOCITY = 0.05  # m/s per finger (the gripper closes its 70 mm in 0.7 s)
 
 # Gripper geometry (m), in the flange frame (z = approach, y = closing direction).
 GRIPPER_BASE = (0.05, 0.11, 0.04)  # x, y, z extent of the gripper body on the flange

@@ -103,7 +103,7 @@
     <origin xyz="0 0 0.04" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <dynamics damping="0" friction="0"/>
-    <limit lower="0" upper="0.035" effort="40" velocity="0.1"/>
+    <limit lower="0" upper="0.035" effort="40" velocity="0.05"/>
   </joint>
   <link name="finger_right">
     <inertial><origin xyz="0 -0.006 0.025" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="1.10167e-05" ixy="0" ixz="0" iyy="1.24333e-05" iyz="0" izz="2.61667e-06"/></inertial>
@@ -115,6 +115,6 @@
     <origin xyz="0 0 0.04" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>
     <dynamics damping="0" friction="0"/>
-    <limit lower="0" upper="0.035" effort="40" velocity="0.1"/>
+    <limit lower="0" upper="0.035" effort="40" velocity="0.05"/>
   </joint>
 </robot>

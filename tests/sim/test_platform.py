@@ -78,7 +78,7 @@ def test_joint_targets_are_clipped_and_limits_hold(platform):
     assert g == 0.0
 
 
-def _place_fin_between_fingers(platform, stage_mass: float | None = None, dx: float = 0.0):
+def _place_fin_between_fingers(platform, locked: bool = False, dx: float = 0.0):
     """Arm at GRASP_Q (open); the left fin's grasp point at the tool point, shifted by dx."""
     platform.reset(GRASP_Q, GRIPPER_STROKE, np.zeros(2), 0.0, np.zeros(2))
     tcp = platform.tcp_position()
@@ -86,8 +86,7 @@ def _place_fin_between_fingers(platform, stage_mass: float | None = None, dx: fl
     centre = platform.target_pose()[:2]
     xy = tcp[:2] - (fin[:2] - centre) + np.array([dx, 0.0])
     platform.reset(GRASP_Q, GRIPPER_STROKE, xy, 0.0, np.zeros(2))
-    if stage_mass is not None:
-        platform.target_mass = stage_mass
+    platform.stage_locked = locked
 
 
 def _close(platform, opening: float, steps: int = 30) -> bool:
@@ -120,20 +119,65 @@ def test_no_constraint_without_two_finger_contact():
         _place_fin_between_fingers(pl, dx=0.25)
         assert not _close(pl, 0.0)
         assert pl.constraint_id is None
-        # one finger pressing on the fin (the stage made immovable so it keeps pressing)
-        _place_fin_between_fingers(pl, stage_mass=1e9)
+        # one finger pressing on the fin (the stage locked so that it keeps pressing)
+        _place_fin_between_fingers(pl, locked=True)
         pl.release_grasp()
         fin_y = pl.grasp_features()[0][1]
         # shift the target so the fin sits off-centre, touching only the left finger when closed
         pl.reset(
             GRASP_Q, GRIPPER_STROKE, pl.target_pose()[:2] + np.array([0.0, 0.022]), 0.0, np.zeros(2)
         )
-        pl.target_mass = 1e9
+        pl.stage_locked = True
         assert pl.grasp_features()[0][1] == pytest.approx(fin_y + 0.022, abs=1e-6)
         assert not _close(pl, 0.0)
         left, right = pl.finger_contacts()
         assert left and not right
         assert pl.squeezing()
         assert pl.constraint_id is None
+    finally:
+        pl.close()
+
+
+def test_held_target_comes_to_rest():
+    cfg = SimConfig()
+    pl = Platform(cfg)
+    try:
+        _place_fin_between_fingers(pl)
+        pl.reset(GRASP_Q, GRIPPER_STROKE, pl.target_pose()[:2], 0.0, np.array([-0.004, 0.002]))
+        speeds = []
+        for _ in range(30):  # 3 s: close, then hold the arm still
+            pl.set_targets(GRASP_Q, 0.0)
+            pl.step_physics(cfg.substeps)
+            assert pl.in_workspace()
+            speeds.append(np.linalg.norm(pl.target_velocity()[:2]))
+        assert pl.update_grasp()
+        assert max(speeds[-10:]) < cfg.rest_speed
+    finally:
+        pl.close()
+
+
+def test_target_rebounds_from_a_hit_on_the_gripper():
+    cfg = SimConfig()
+    pl = Platform(cfg)
+    try:
+        pl.reset(GRASP_Q, 0.0, np.zeros(2), 0.0, np.zeros(2))
+        tcp = pl.tcp_position()
+        fin = pl.grasp_features()[0]
+        offset = fin[:2] - pl.target_pose()[:2]
+        # the fin's near end 2 cm beyond the closed fingers, in line with them; moving at them
+        xy = tcp[:2] - offset + np.array([0.011 + 0.035 + 0.02, 0.0])
+        v0 = np.array([-0.01, 0.0])
+        pl.reset(GRASP_Q, 0.0, xy, 0.0, v0)
+        for _ in range(40):  # 4 s: contact after about 2 s
+            pl.set_targets(GRASP_Q, 0.0)
+            pl.step_physics(cfg.substeps)
+        vx, vy, w = pl.target_velocity()
+        r = pl.grasp_features()[0][:2] - pl.target_pose()[:2]
+        point_vx = vx - w * r[1]  # x velocity of the fin: v + w x r
+        # the hit is off-centre, so the workpiece also spins: its fin stopped and bounced back
+        assert point_vx > 0.0
+        assert abs(w) > 0.01
+        assert np.linalg.norm([vx, vy]) < np.linalg.norm(v0)  # momentum went into the arm
+        assert pl.grasp_features()[0][0] > tcp[0]  # and it did not pass through the fingers
     finally:
         pl.close()

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import typer
@@ -27,6 +31,26 @@ def _check_choices(policy: str, scenario: str) -> None:
         raise typer.BadParameter(
             f"unknown scenario {scenario!r}; registered: {sorted(known)}", param_hint="--scenario"
         )
+
+
+@contextlib.contextmanager
+def stdout_to_stderr() -> Iterator[None]:
+    """Send file descriptor 1 to stderr meanwhile: PyBullet's C code prints to stdout when a
+    client connects ("argv[0]="), which would corrupt the JSON that `--json` writes there."""
+    sys.stdout.flush()
+    try:
+        fd, err_fd = sys.stdout.fileno(), sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # a captured stream (tests): nothing to guard
+        yield
+        return
+    saved = os.dup(fd)
+    try:
+        os.dup2(err_fd, fd)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, fd)
+        os.close(saved)
 
 
 @app.command("rollout")
@@ -66,15 +90,18 @@ def rollout(
     seeds = [seed + i for i in range(episodes)]
     record = "none" if video is None else ("all" if video_all else "first")
 
-    with Progress(
-        TextColumn(f"[bold]{scenario}[/] {policy}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("{task.fields[status]}"),
-        TimeElapsedColumn(),
-        console=err,
-        transient=as_json,
-    ) as bar:
+    with (
+        stdout_to_stderr(),
+        Progress(
+            TextColumn(f"[bold]{scenario}[/] {policy}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[status]}"),
+            TimeElapsedColumn(),
+            console=err,
+            transient=as_json,
+        ) as bar,
+    ):
         task = bar.add_task("episodes", total=episodes, status="")
         counts = {"done": 0, "ok": 0}
 

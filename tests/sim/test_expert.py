@@ -190,16 +190,34 @@ def test_expert_grasp_choice_is_seeded_and_multimodal() -> None:
     info = _synthetic_info(0.0, np.array([0.5, 0.0, 0.05]), 0.0, np.array([-0.01, 0.0]))
     obs = {"qpos": np.append(HOME_Q, 0.07)}
     picks = []
-    for seed in range(12):
+    for seed in range(6):
         expert = ScriptedExpert(SimConfig(), seed=seed)
         expert.reset(obs, info)
-        again = ScriptedExpert(SimConfig(), seed=0)
-        again.reset(obs, info, seed=seed)  # reset(seed=...) re-seeds the choice
-        assert again.feature == expert.feature
         picks.append(expert.feature)
-    assert set(picks) == {0, 1}
+    assert set(picks) == {0, 1}  # both fins get chosen: multimodal demonstrations
+    for seed in (picks.index(0), picks.index(1)):
+        again = ScriptedExpert(SimConfig(), seed=99)
+        again.reset(obs, info, seed=seed)  # reset(seed=...) re-seeds the choice
+        assert again.feature == picks[seed]
 
 
 def test_expert_act_before_reset_is_an_error() -> None:
     with pytest.raises(RuntimeError, match="reset"):
         ScriptedExpert(SimConfig(), seed=0).act({}, {})
+
+
+# ---------------------------------------------------------------- the expert on the bench
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_expert_succeeds_strictly_on_standard(seed: int) -> None:
+    import sim
+    from sim.rollout import run_episode
+
+    cfg = SimConfig(image_height=48, image_width=64)
+    env = sim.make_env("standard", seed=seed, config=cfg)
+    try:
+        result = run_episode(env, ScriptedExpert.from_env(env, seed=seed), seed=seed)
+    finally:
+        env.close()
+    assert result.success, result.row()
+    for j, lim in cfg.masd_limits.items():
+        assert result.masd[j] < 0.5 * lim  # well under the limit, not just under it

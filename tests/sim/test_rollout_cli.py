@@ -93,3 +93,16 @@ def test_side_by_side_orders_the_cameras_and_video_keeps_the_size(tmp_path: Path
     frames = np.stack(list(iio.imiter(path)))
     assert frames.shape == (5, h, 3 * w, 3)
     assert not list(tmp_path.glob(".*"))  # the temporary file was renamed into place
+
+
+def test_console_json_stdout_is_one_json_object() -> None:
+    """PyBullet prints to the process's stdout on connect; --json must still be pure JSON."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "pipeline.cli", "sim", "rollout", "--episodes", "1", "--seed", "1"]
+    cmd += ["--json", "--no-rows", "--profile", "smoke"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["episodes"] == 1 and "per_episode" not in out

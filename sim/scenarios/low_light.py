@@ -3,7 +3,9 @@
 `low_light`: the renderer's light is dimmed, then a sensor model brings the exposure back up:
 image = clip(gain * render + read noise + shot noise), with Gaussian read noise of `read_noise`
 grey levels and shot noise whose standard deviation grows as sqrt(gain * render). Noise is drawn
-from the episode's image generator (seeded by the episode seed).
+from the episode's image generator (seeded by the episode seed). The renderer's background (the
+void beyond the table, pure white) is unlit; it is dimmed by the ratio of the light levels
+(ambient + diffuse) so the whole view is dark, not only the lit objects.
 """
 
 from __future__ import annotations
@@ -39,9 +41,13 @@ class LowLight(Scenario):
         self, images: dict[str, np.ndarray], t: float, env: Any
     ) -> dict[str, np.ndarray]:
         p, rng = self.params, self.image_rng
+        normal = Lighting()
+        dim = (p.ambient + p.diffuse) / (normal.ambient + normal.diffuse)
         out = {}
         for name, img in images.items():
-            x = img.astype(np.float32) * p.gain
+            x = img.astype(np.float32)
+            x[(img == 255).all(axis=-1)] *= dim  # the unlit background
+            x *= p.gain
             std = np.sqrt(p.read_noise**2 + (p.shot_noise**2) * x)
             x = x + std * rng.standard_normal(img.shape, dtype=np.float32)
             out[name] = np.clip(x, 0, 255).astype(np.uint8)

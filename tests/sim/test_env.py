@@ -176,3 +176,50 @@ def test_gray_images_are_gray(smoke_env):
             assert np.array_equal(img[..., 1], img[..., 2])
     finally:
         env.close()
+
+
+def test_target_occluder_covers_the_target(smoke_env):
+    # no gap before the first interval: the target is hidden from t = 0
+    env = smoke_env("target_occlusion", min_gap=0.0, max_gap=0.0)
+    obs, info = env.reset(seed=0)
+    clean = smoke_env("standard")
+    clean_obs, _ = clean.reset(seed=0)
+    centre = info["target_pose"][:3][None]
+    for cam in ("global_front", "global_side"):
+        u, v = env.unwrapped.cameras.project(cam, centre)[0].round().astype(int)
+        px = obs["images"][cam][v, u]
+        assert px[0] == px[1] == px[2]  # a grey panel, where the orange workpiece would be
+        assert not np.array_equal(px, clean_obs["images"][cam][v, u])
+
+
+def test_camera_blackout_happens(smoke_env):
+    env = smoke_env("camera_occlusion", events=3, window_seconds=0.05, blackout_prob=1.0)
+    env.reset(seed=0)
+    obs = env.step(np.append(env.unwrapped.platform.joint_targets, 0.07).astype(np.float32))[0]
+    assert any(not img.any() for img in obs["images"].values())
+
+
+def test_maneuver_turns_the_velocity(smoke_env):
+    env = smoke_env("target_maneuver", t_min=0.5, t_max=0.5)
+    _, info = env.reset(seed=0)
+    v0 = info["target_velocity"][:2]
+    a = np.append(env.unwrapped.platform.joint_targets, 0.07).astype(np.float32)
+    for _ in range(4):
+        _, _, _, _, info = env.step(a)
+    np.testing.assert_allclose(info["target_velocity"][:2], v0, atol=1e-6)  # before the event
+    for _ in range(3):
+        _, _, _, _, info = env.step(a)
+    v1 = info["target_velocity"][:2]
+    turn = np.degrees(np.arccos(v0 @ v1 / np.linalg.norm(v0) / np.linalg.norm(v1)))
+    params = env.unwrapped.scenario.params
+    assert params.min_turn_deg - 1e-6 <= turn <= params.max_turn_deg + 1e-6
+
+
+def test_low_light_is_darker_and_noisy(smoke_env):
+    dark, _ = smoke_env("low_light", gain=1.0).reset(seed=0)
+    std, _ = smoke_env("standard").reset(seed=0)
+    again, _ = smoke_env("low_light", gain=1.0).reset(seed=0)
+    img, ref = dark["images"]["global_side"], std["images"]["global_side"]
+    table = ref[-10:, :, :]  # the lit table fills the bottom rows
+    assert img[-10:].mean() < 0.6 * table.mean()
+    np.testing.assert_array_equal(img, again["images"]["global_side"])  # seeded noise

@@ -16,6 +16,14 @@ sim:
   rest_speed: 0.001
   rest_hold_seconds: 1.0
   target_speed_range: [0.006, 0.012]
+  # start region of the workpiece centre (m), heading cone around -x (deg), initial yaw (+-deg)
+  target_start_x: [0.45, 0.55]
+  target_start_y: [-0.08, 0.08]
+  heading_cone_deg: 20.0
+  target_yaw_range_deg: 30.0
+  workspace_x: [0.15, 0.8]  # the target is lost outside this box (m)
+  workspace_y: [-0.3, 0.3]
+  grasp_constraint: true  # stabilise real two-finger grasps (see sim/platform.py)
 
 data:
   train_scenario: standard

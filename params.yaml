@@ -112,7 +112,7 @@ profiles:
   smoke:
     sim: {image_height: 48, image_width: 64, episode_seconds: 30.0}
     data: {episodes: 4, image_height: 48, image_width: 64, chunk_size: 10, loader_workers: 0}
-    train: {epochs: 1, batch_size: 8, log_every_n_steps: 1}
+    train: {epochs: 1, batch_size: 8, log_every_n_steps: 1, sanity_val_steps: 0}
     eval: {episodes: 2}
     policy:
       act: &act_smoke

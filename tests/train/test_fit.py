@@ -1,0 +1,154 @@
+"""Training the real registered policies on a tiny synthetic cache (smoke sizes), the checkpoint
+they leave, the `corract train run` command and its MLflow run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from corract.policies.registry import registered_policies
+from corract.train import FitResult, fit
+
+STEPS = 2  # optimizer steps per run: a smoke epoch has 4, so runs stop mid-epoch
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, smoke_params, pairs_path) -> dict[str, FitResult]:
+    out = tmp_path_factory.mktemp("models")
+    return {
+        name: fit(
+            smoke_params, name, pairs_path, out / f"{name}.ckpt", max_steps=STEPS, progress=False
+        )
+        for name in registered_policies()
+    }
+
+
+def _val_obs(params, pairs_path, prev_cameras) -> dict:
+    from corract.train import make_datamodule
+
+    dm = make_datamodule(params, pairs_path, prev_cameras)
+    dm.setup()
+    batch = next(iter(dm.val_dataloader()))
+    cut = lambda v: {c: x[:2] for c, x in v.items()} if isinstance(v, dict) else v[:2]
+    return {k: cut(batch[k]) for k in ("qpos", "prev_qpos", "images", "prev_images")}  # B = 2
+
+
+def _predict(policy, obs: dict) -> torch.Tensor:
+    policy.eval()
+    policy.reset()
+    torch.manual_seed(123)  # Diffusion Policy samples noise at inference
+    with torch.no_grad():
+        return policy.predict_action_chunk(obs)
+
+
+@pytest.mark.parametrize("name", registered_policies())
+def test_each_policy_trains_and_its_checkpoint_reproduces_it(runs, name, smoke_params, pairs_path):
+    from corract.policies import load_policy
+
+    result = runs[name]
+    m = result.metrics
+    assert m["steps"] == STEPS and m["policy"] == name and m["profile"] == "smoke"
+    for key in ("train_loss", "val_loss", "samples_per_s", "wall_s"):
+        assert np.isfinite(m[key]) and m[key] >= 0, key
+    assert m["params"] == sum(p.numel() for p in result.policy.parameters())
+    assert json.loads(result.checkpoint.with_suffix(".json").read_text()) == pytest.approx(m)
+
+    payload = torch.load(result.checkpoint, map_location="cpu", weights_only=True)
+    assert payload["extra"]["metrics"]["steps"] == STEPS
+    loaded = load_policy(result.checkpoint)
+    obs = _val_obs(smoke_params, pairs_path, result.policy.prev_cameras)
+    expected = _predict(result.policy, obs)
+    b, _, dim = expected.shape  # (B, chunk, action_dim); DP's chunk is its horizon
+    assert (b, dim) == (len(obs["qpos"]), result.policy.features.action_dim)
+    assert torch.isfinite(expected).all()
+    torch.testing.assert_close(_predict(loaded, obs), expected, rtol=0, atol=0)
+
+
+def test_cli_run_is_tracked_and_reproduces_the_seeded_fit(
+    runs, tmp_path, smoke_params, pairs_path, mlflow_uri, monkeypatch
+):
+    """`corract train run` with the same seed and data as `fit` above: identical weights and
+    losses (CPU determinism), the MLflow run in the temporary store with params, metrics and the
+    checkpoint artifact."""
+    from mlflow import MlflowClient
+
+    from pipeline import tracking
+    from pipeline.cli import app
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_uri)
+    out = tmp_path / "act.ckpt"
+    args = ["train", "run", "--policy", "act", "--profile", "smoke", "--pairs", str(pairs_path)]
+    args += ["--out", str(out), "--max-steps", str(STEPS)]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert "epoch 1/1 train_loss" in res.output  # the per-epoch summary line
+
+    metrics = json.loads(out.with_suffix(".json").read_text())
+    reference = runs["act"]
+    assert metrics["train_loss"] == reference.metrics["train_loss"]
+    assert metrics["val_loss"] == reference.metrics["val_loss"]
+    state = torch.load(out, weights_only=True)["state_dict"]
+    for key, value in reference.policy.state_dict().items():
+        assert torch.equal(state[key], value), key
+
+    client = MlflowClient(tracking_uri=mlflow_uri)
+    exp = client.get_experiment_by_name(tracking.EXPERIMENT)
+    assert exp.artifact_location.endswith("/mlartifacts")
+    (run,) = client.search_runs([exp.experiment_id], "attributes.run_name = 'train-act-smoke-s0'")
+    p = run.data.params
+    assert p["policy_name"] == "act" and p["profile"] == "smoke" and p["seed"] == "0"
+    assert p["policy.d_model"] == str(smoke_params.policy_config("act").d_model)
+    assert p["train.lr"] == str(smoke_params.train.lr)
+    assert p["data.chunk_size"] == str(smoke_params.data.chunk_size)
+    assert "git_commit" in p
+    got = run.data.metrics
+    for key in ("train/loss_step", "train/l1_step", "train/kl_step", "val/loss", "val/l1"):
+        assert key in got, key
+    assert got["final/val_loss"] == pytest.approx(metrics["val_loss"])
+    assert got["final/samples_per_s"] > 0
+    artifacts = {a.path for a in client.list_artifacts(run.info.run_id)}
+    assert {"act.ckpt", "act.json"} <= artifacts
+    assert (
+        torch.load(
+            client.download_artifacts(run.info.run_id, "act.ckpt", str(tmp_path / "dl")),
+            weights_only=True,
+        )["policy"]
+        == "act"
+    )
+
+
+def test_unknown_policy_is_a_clear_error(pairs_path, smoke_params):
+    from pipeline.cli import app
+
+    res = CliRunner().invoke(app, ["train", "run", "--policy", "nope", "--profile", "smoke"])
+    assert res.exit_code == 2
+    assert "unknown policy 'nope'" in res.output and "act" in res.output
+    with pytest.raises(KeyError, match="unknown policy 'nope'"):
+        fit(smoke_params, "nope", pairs_path)
+
+
+def test_missing_cache_is_a_clear_error(tmp_path):
+    from pipeline.cli import app
+
+    missing = tmp_path / "none.zarr"
+    res = CliRunner().invoke(app, ["train", "run", "--policy", "act", "--pairs", str(missing)])
+    assert res.exit_code == 2
+    assert f"{missing}: frame-pair cache not found" in res.output
+
+
+def test_tracking_uri_defaults_to_the_repository_sqlite(smoke_params, monkeypatch):
+    from corract.config import REPO_ROOT
+    from pipeline import tracking
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    uri = tracking.tracking_uri(smoke_params)
+    assert uri == f"sqlite:///{REPO_ROOT / smoke_params.paths.mlflow_db}"
+    assert tracking.artifact_location(uri) == (REPO_ROOT / "mlartifacts").as_uri()
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://mlflow.example:5000")
+    assert tracking.tracking_uri(smoke_params) == "http://mlflow.example:5000"
+    assert tracking.artifact_location("http://mlflow.example:5000") is None
+    assert tracking.run_name("train", "dp", "cpu", 3) == "train-dp-cpu-s3"

@@ -36,7 +36,7 @@ import torch
 from lightning.pytorch.callbacks import Callback
 from torch import nn
 
-from corract.config import Params, TrainConfig
+from corract.config import REPO_ROOT, Params, TrainConfig
 
 # Loss-dict entries that are not summed into the per-epoch summary line (diagnostics only).
 _SUMMARY_ORDER = ("l1", "kl", "mse")
@@ -284,12 +284,11 @@ def fit(
         cfg = dataclasses.replace(cfg, epochs=epochs)
     if max_steps is not None:
         cfg = dataclasses.replace(cfg, max_steps=max_steps)
-    pairs = Path(pairs_path) if pairs_path is not None else Path(params.paths.pairs)
+    pairs = Path(pairs_path) if pairs_path is not None else REPO_ROOT / params.paths.pairs
     if not pairs.exists():
         raise FileNotFoundError(f"{pairs}: frame-pair cache not found (run `corract data pairs`)")
-    out_path = (
-        Path(out) if out is not None else Path(params.paths.models_dir) / f"{policy_name}.ckpt"
-    )
+    default_out = REPO_ROOT / params.paths.models_dir / f"{policy_name}.ckpt"
+    out_path = Path(out) if out is not None else default_out
 
     t_start = time.perf_counter()
     L.seed_everything(params.seed, workers=True, verbose=False)
@@ -301,7 +300,8 @@ def fit(
     summary = EpochSummary()
     trainer = make_trainer(cfg, loggers, [summary], progress)
     trainer.fit(module, datamodule=dm)
-    if module.val_done_at_step != trainer.global_step:
+    has_val = len(getattr(dm, "val_set", None) or ()) > 0
+    if has_val and module.val_done_at_step != trainer.global_step:
         # Stopped by max_steps mid-epoch: measure the final weights on the validation split.
         trainer.validate(module, datamodule=dm, verbose=False)
     val_final = module.epoch_means("val") if module.val_done_at_step >= 0 else {}

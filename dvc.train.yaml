@@ -12,7 +12,9 @@ stages:
       - corract/config.py
       - corract/policies
       - corract/nn
-      - corract/data
+      - corract/data/dataset.py
+      - corract/data/pairs.py
+      - corract/data/zarr_io.py
       - pipeline/tracking.py
       - pipeline/commands/train.py
       - data/pairs.zarr

@@ -25,7 +25,9 @@ def _fail(message: str) -> None:
 
 @app.command("run")
 def run(
-    policy: str = typer.Option(..., "--policy", help="registered policy name: act, corract, dp"),
+    policy: str = typer.Option(
+        ..., "--policy", help="a registered policy (corract.policies.registry)"
+    ),
     profile: str = typer.Option(None, help="smoke, cpu or paper (default: params.yaml's)"),
     pairs: Path = typer.Option(None, help="frame-pair cache (default: paths.pairs)"),
     out: Path = typer.Option(None, help="checkpoint path (default: <models_dir>/<policy>.ckpt)"),

@@ -7,7 +7,8 @@ builds the `standard` env, lets the scripted expert drive it and measures:
 - `env_step_s`: one `env.step` (physics substeps, grasp bookkeeping, info, three renders);
 - `expert_act_s`: one `ScriptedExpert.act` (IK + re-plan), reported apart;
 - `physics_step_s`: the physics substeps of one control step alone;
-- `render_s`: one frame of each camera alone, and `render_all_s` of the three together;
+- `render_s`: one frame of each camera alone, and `render_all_s` of the three together (timed
+  right after every timed step, same state; `env_step_over_render` is the median paired ratio);
 - `steps_per_second`: control steps per second of the closed loop (env + expert).
 Target (cpu profile): `env_step_s <= 1.2 * render_all_s` (`meets_target`). A cProfile of the cpu
 profile's steps lists where the step time goes (`profile_top`), so a miss names its cause.
@@ -60,7 +61,8 @@ def measure_profile(
     obs, info = env.reset(seed=seed)
     expert.reset(obs, info, seed=seed)
 
-    step_times, act_times = [], []
+    lighting = base.scenario.lighting()
+    step_times, act_times, render_times = [], [], []
     profiler = cProfile.Profile()
     for i in range(2 * steps):  # first pass timed, second pass under the profiler
         profiled = i >= steps
@@ -74,13 +76,16 @@ def measure_profile(
             profiler.disable()
         t2 = time.perf_counter()
         if not profiled:
+            # render-only of the same state right after the step: paired samples, so load from
+            # other processes on shared cores shifts both sides of the ratio alike
+            base.cameras.render(lighting)
+            render_times.append(time.perf_counter() - t2)
             act_times.append(t1 - t0)
             step_times.append(t2 - t1)
         if term or trunc:
             obs, info = env.reset()
             expert.reset(obs, info)
 
-    lighting = base.scenario.lighting()
     pl = base.platform
     render_each = {}
     for name in cfg.cameras:
@@ -88,7 +93,7 @@ def measure_profile(
             pl.bc, dataclasses.replace(cfg, cameras=(name,)), pl.arm_id, pl.arm_links["link6"]
         )
         render_each[name] = _median_time(lambda one=one: one.render(lighting), repeats)
-    render_all = _median_time(lambda: base.cameras.render(lighting), repeats)
+    render_all = float(np.median(render_times))
     # physics alone, from a saved state so the measured episode is not disturbed
     state = pl.bc.saveState()
     physics = _median_time(lambda: pl.step_physics(cfg.substeps), repeats)
@@ -111,7 +116,7 @@ def measure_profile(
         "physics_step_s": physics,
         "render_s": render_each,
         "render_all_s": render_all,
-        "env_step_over_render": env_step / render_all,
+        "env_step_over_render": float(np.median(np.array(step_times) / np.array(render_times))),
         "steps_per_second": 1.0 / (env_step + act),
         "env_steps_per_second": 1.0 / env_step,
         "real_time_factor": (1.0 / cfg.control_hz) / (env_step + act),

@@ -166,7 +166,7 @@ class ScriptedExpert:
         tilts = np.arange(0.0, st.max_tilt + 1e-9, st.tilt_step)
         for level in tilts:
             best = None
-            for tilt in {level, -level}:
+            for tilt in (level, -level) if level else (0.0,):
                 for flip in (0.0, np.pi):
                     self._flip, self._tilt = flip, tilt
                     pre = self._posture_ik(t_a, info, q0)

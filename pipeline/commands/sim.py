@@ -63,6 +63,11 @@ def rollout(
     seed: int = typer.Option(
         0, min=0, help="seed of the first episode; the next ones use seed+1, ..."
     ),
+    cell: int | None = typer.Option(
+        None,
+        min=0,
+        help="grid scenarios (monte_carlo, grayscale): run this cell, else one per episode",
+    ),
     video: Path | None = typer.Option(None, help="write an mp4 of the three views side by side"),
     video_all: bool = typer.Option(
         False, "--video-all", help="put every episode in the video, not only the first"
@@ -85,6 +90,7 @@ def rollout(
     if video is not None and video.suffix.lower() != ".mp4":
         raise typer.BadParameter(f"{video}: expected a path ending in .mp4", param_hint="--video")
     params = load_params(params_file, profile=profile)
+    cell_arg = {} if cell is None else {"cell": cell}
     cfg = params.sim
     err = Console(stderr=True)
     seeds = [seed + i for i in range(episodes)]
@@ -111,7 +117,7 @@ def rollout(
             bar.update(task, advance=1, status=f"success {counts['ok']}/{counts['done']}")
 
         results = run_rollouts(
-            lambda s: sim.make_env(scenario, seed=s, config=cfg),
+            lambda s: sim.make_env(scenario, seed=s, config=cfg, **cell_arg),
             lambda env, s: ScriptedExpert.from_env(env, seed=s),
             seeds,
             record=record,
@@ -123,6 +129,7 @@ def rollout(
         "scenario": scenario,
         "profile": params.profile,
         "seed": seed,
+        "cell": cell,
         **summarize(results, rows=rows),
     }
     if video is not None:

@@ -30,6 +30,7 @@ import psutil
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from corract.data.frames import frame_reader
 from corract.data.pairs import load_stats, open_pairs
 
 _LOWDIM = (
@@ -66,7 +67,11 @@ class PairsCache:
         self.in_memory = in_memory
         self._frames: dict[str, Any] = {}
         if in_memory:
-            self._frames = {cam: group[f"images/{cam}"][:] for cam in self.cameras}  # (N, H, W, 3)
+            n = self.n_frames  # (N, H, W, 3) per camera, read with the fast shard reader
+            self._frames = {
+                cam: frame_reader(self.path / "images" / cam).read(np.arange(n))
+                for cam in self.cameras
+            }
 
     @property
     def n_frames(self) -> int:
@@ -78,9 +83,8 @@ class PairsCache:
         return sum(group[f"images/{c}"].nbytes for c in group.attrs["cameras"])
 
     def _arrays(self) -> dict[str, Any]:
-        if not self._frames:  # opened lazily, per process (zarr handles are not fork-safe)
-            group = open_pairs(self.path)
-            self._frames = {cam: group[f"images/{cam}"] for cam in self.cameras}
+        if not self._frames:  # opened lazily, per process (readers reopen files after a fork)
+            self._frames = {cam: frame_reader(self.path / "images" / cam) for cam in self.cameras}
         return self._frames
 
     def frames(self, cam: str, index: np.ndarray) -> np.ndarray:
@@ -88,10 +92,9 @@ class PairsCache:
         arr = self._arrays()[cam]
         if self.in_memory:
             return arr[index]
-        # One decoded chunk per distinct frame; duplicates (edge padding) are read once.
+        # duplicates (edge padding, prev == current frame) are read once
         uniq, inverse = np.unique(index, return_inverse=True)
-        block = np.stack([arr[int(i)] for i in uniq])  # (U, H, W, 3)
-        return block[inverse]
+        return arr.read(uniq)[inverse]
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)

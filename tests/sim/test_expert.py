@@ -142,8 +142,13 @@ def _synthetic_info(t: float, centre: np.ndarray, yaw: float, v: np.ndarray) -> 
     }
 
 
-def _kinematic_episode(seed: int, seconds: float = 16.0) -> tuple[ScriptedExpert, np.ndarray, list]:
-    """Let the expert drive a perfectly tracking arm toward a constant-velocity target."""
+def _kinematic_episode(
+    seed: int, seconds: float = 16.0, turn_at: float | None = None
+) -> tuple[ScriptedExpert, np.ndarray, list]:
+    """Let the expert drive a perfectly tracking arm toward a constant-velocity target.
+
+    With `turn_at` the target's velocity turns by 40 degrees and speeds up 1.3x at that time.
+    """
     from sim.platform import HOME_Q
 
     rng = np.random.default_rng(seed)
@@ -159,6 +164,9 @@ def _kinematic_episode(seed: int, seconds: float = 16.0) -> tuple[ScriptedExpert
     for k in range(round(seconds * cfg.control_hz)):
         action = expert.act({"qpos": np.append(targets[-1], 0.07)}, info)
         targets.append(action[:6].astype(float))
+        if turn_at is not None and abs(k * cfg.control_dt - turn_at) < 1e-9:
+            c, s = np.cos(0.7), np.sin(0.7)
+            v = 1.3 * np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], 0.0])
         centre = centre + v * cfg.control_dt
         info = _synthetic_info((k + 1) * cfg.control_dt, centre, yaw, v)
         tcp = tool_pose(targets[-1], expert.tool)[:3, 3]
@@ -168,9 +176,10 @@ def _kinematic_episode(seed: int, seconds: float = 16.0) -> tuple[ScriptedExpert
     return expert, np.array(targets), errors
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_expert_plan_meets_the_feature_smoothly(seed: int) -> None:
-    expert, q, errors = _kinematic_episode(seed)
+@pytest.mark.parametrize(("seed", "turn_at"), [(0, None), (1, None), (2, None), (3, 5.0), (4, 8.5)])
+def test_expert_plan_meets_the_feature_smoothly(seed: int, turn_at: float | None) -> None:
+    # turn_at: the target manoeuvres mid-approach / mid-descent; re-planning must absorb it
+    expert, q, errors = _kinematic_episode(seed, turn_at=turn_at)
     dt = expert.config.control_dt
     acc = np.abs(np.diff(q, n=2, axis=0)) / dt**2  # (T-2, 6) accelerations of the targets
     for j, lim in expert.config.masd_limits.items():
@@ -207,13 +216,16 @@ def test_expert_act_before_reset_is_an_error() -> None:
 
 
 # ---------------------------------------------------------------- the expert on the bench
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_expert_succeeds_strictly_on_standard(seed: int) -> None:
+@pytest.mark.parametrize(
+    ("scenario", "seed"),
+    [("standard", 0), ("standard", 1), ("standard", 2), ("target_maneuver", 3), ("monte_carlo", 4)],
+)
+def test_expert_succeeds_strictly(scenario: str, seed: int) -> None:
     import sim
     from sim.rollout import run_episode
 
     cfg = SimConfig(image_height=48, image_width=64)
-    env = sim.make_env("standard", seed=seed, config=cfg)
+    env = sim.make_env(scenario, seed=seed, config=cfg)
     try:
         result = run_episode(env, ScriptedExpert.from_env(env, seed=seed), seed=seed)
     finally:

@@ -17,7 +17,8 @@ trajectory without acceleration spikes. The plan, in episode time s:
                           the J1/J2 peak accelerations under `accel_margin` x the MASD limits
   hover     [t_a, t_d)    follow the feature from above
   descend   [t_d, t_c)    min-jerk down onto the feature while following it
-  close     [t_c, ...)    close the gripper (min-jerk in finger position) while following
+  close     [t_c, ...)    close the gripper while following: fast to just wider than the fin,
+                          then a slow squeeze (the first pad to touch pushes the free target)
   brake     from grasp    once `info["grasped"]`, the tool's velocity decays smoothly to zero
                           over `brake_seconds` (the held target decelerates with it), then holds.
 """
@@ -28,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.assets.make_urdf import FIN_SIZE
 from sim.config import SimConfig
 from sim.kinematics import (
     SmoothTracker,
@@ -39,6 +41,8 @@ from sim.kinematics import (
 )
 from sim.piper import GRIPPER_STROKE, JOINT_LOWER, JOINT_UPPER
 from sim.platform import TOOL_FROM_FLANGE
+
+FEATURE_WIDTH = FIN_SIZE[1]  # m, thickness of a grip fin across the closing direction
 
 
 @dataclass(frozen=True)
@@ -52,7 +56,9 @@ class ExpertSettings:
     hover_height: float = 0.06  # m above the grasp point before the descent
     hover_seconds: float = 1.0
     descend_seconds: float = 2.5
-    close_seconds: float = 1.0
+    close_seconds: float = 1.0  # fast part: open -> the feature's width plus `close_clearance`
+    close_clearance: float = 0.006  # m per finger left when the fast part ends
+    squeeze_seconds: float = 1.5  # slow part: onto the feature, so the pads touch it gently
     brake_seconds: float = 3.0
     horizon: float = 1.0  # s, look-ahead of the re-planning tracker
     # The fingers straddle an upright plate, so the gripper may lean about its closing axis;
@@ -273,6 +279,20 @@ class ScriptedExpert:
         return best, joint_velocity(best, self.tool, twist)
 
     # ------------------------------------------------------------------ control
+    def _gripper(self, t: float) -> float:
+        """Opening at time t: fast min-jerk to just wider than the feature, then a slow squeeze.
+
+        A free-floating target is pushed by whichever pad touches first; touching slowly keeps
+        that push small.
+        """
+        st = self.settings
+        near = min(self.gripper_open, FEATURE_WIDTH + 2 * st.close_clearance)
+        u = (t - self.t_c) / st.close_seconds
+        if u <= 1.0:
+            return self.gripper_open + (near - self.gripper_open) * min_jerk_scalar(u)
+        w = (t - self.t_c - st.close_seconds) / st.squeeze_seconds
+        return near + (self.gripper_closed - near) * min_jerk_scalar(w)
+
     def act(self, obs: dict, info: dict) -> np.ndarray:
         """Absolute joint targets (7,): six joints, then the gripper."""
         if self.tracker is None:
@@ -292,7 +312,6 @@ class ScriptedExpert:
         self._q_guess = q_goal
         q = self.tracker.step(q_goal, qd_goal, s_end - self.t, self.dt)
         q = np.clip(q, JOINT_LOWER, JOINT_UPPER)
-        u = (self.t + self.dt - self.t_c) / st.close_seconds
-        grip = self.gripper_open + (self.gripper_closed - self.gripper_open) * min_jerk_scalar(u)
+        grip = self._gripper(self.t + self.dt)
         self.t += self.dt
         return np.concatenate([q, [grip]]).astype(np.float32)

@@ -1,0 +1,76 @@
+"""Shared helpers: features of a profile and random raw batches in the data contract's layout."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from corract.config import load_params
+from corract.policies import PolicyFeatures
+
+
+def _features_for(profile: str) -> PolicyFeatures:
+    p = load_params(profile=profile)
+    return PolicyFeatures(
+        cameras=p.sim.cameras,
+        image_height=p.data.image_height,
+        image_width=p.data.image_width,
+        state_dim=7,
+        action_dim=7,
+        chunk_size=p.data.chunk_size,
+        correlation_camera=p.data.correlation_camera,
+        fps=float(p.sim.control_hz),
+    )
+
+
+def _smooth_actions(b: int, k: int, d: int, g: torch.Generator) -> torch.Tensor:
+    """Joint-target-like chunks: a random offset plus a slow sinusoid per joint, (b, k, d)."""
+    t = torch.arange(k, dtype=torch.float32)[None, :, None]  # (1, k, 1)
+    offset, phase = torch.randn(b, 1, d, generator=g), torch.rand(b, 1, d, generator=g) * 6.28
+    return offset + 0.5 * torch.sin(0.3 * t + phase)
+
+
+def _make_batch(
+    f: PolicyFeatures, b: int, seed: int = 0, prev_cameras: tuple[str, ...] | None = None
+) -> dict:
+    """A raw batch: uint8 images, qpos, actions (with the last two steps padded)."""
+    g = torch.Generator().manual_seed(seed)
+    shape = (b, 3, f.image_height, f.image_width)
+    img = lambda: torch.randint(0, 256, shape, generator=g, dtype=torch.uint8)
+    pad = torch.zeros(b, f.chunk_size, dtype=torch.bool)
+    pad[:, -2:] = True
+    return {
+        "qpos": torch.randn(b, f.state_dim, generator=g),
+        "prev_qpos": torch.randn(b, f.state_dim, generator=g),
+        "images": {c: img() for c in f.cameras},
+        "prev_images": {c: img() for c in (f.cameras if prev_cameras is None else prev_cameras)},
+        "action": _smooth_actions(b, f.chunk_size, f.action_dim, g),
+        "action_is_pad": pad,
+    }
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """One intra-op thread: on the shared 2-core machine, 2 threads under load are many times
+    slower (OpenMP spin-waits), and these tiny models gain nothing from a second thread."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="session")
+def features_for():
+    """features_for(profile) -> PolicyFeatures of that profile (7 joints)."""
+    return _features_for
+
+
+@pytest.fixture(scope="session")
+def make_batch():
+    """make_batch(features, b, seed=0, prev_cameras=None) -> raw batch dict."""
+    return _make_batch
+
+
+@pytest.fixture(scope="session")
+def smoke_features() -> PolicyFeatures:
+    return _features_for("smoke")

@@ -79,7 +79,8 @@ class ShardFrameReader:
                 return self._fds[s], self._index[s]
             nbytes = self.shard * 16 + 4  # (offset, nbytes) uint64 per chunk + crc32c
             raw = os.pread(fd, nbytes, os.fstat(fd).st_size - nbytes)
-            self._index[s] = np.frombuffer(raw[:-4], dtype="<u8").reshape(self.shard, 2)
+            index = np.frombuffer(raw[:-4], dtype="<u8")  # drop the crc32c
+            self._index[s] = index.reshape(self.shard, 2)  # (chunks per shard, (offset, nbytes))
             self._fds[s] = fd
         return self._fds[s], self._index[s]
 
@@ -101,7 +102,7 @@ class ShardFrameReader:
         if offset == _MISSING:
             return self.fill.copy()
         raw = numcodecs.blosc.decompress(os.pread(fd, int(nbytes), int(offset)))
-        return np.frombuffer(raw, dtype=np.uint8).reshape(self.frame_shape)
+        return np.frombuffer(raw, dtype=np.uint8).reshape(self.frame_shape)  # (H, W, 3)
 
     def read(self, index: np.ndarray) -> np.ndarray:
         """Frames `index` (B,) -> (B, H, W, 3)."""

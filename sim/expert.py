@@ -6,7 +6,10 @@ It reads the privileged state in `info` (never the images):
 - one grasp feature (`grasp_features`, row = x, y, z, yaw of the finger-closing direction) is
   drawn at random per episode from the episode seed, so demonstrations are multimodal;
 - the gripper approaches from above: the tool's approach axis (flange z) points down and its
-  closing axis (flange y) lies along the feature's closing direction.
+  closing axis (flange y) lies along the feature's closing direction; where the vertical grasp is
+  out of reach (J5's limit) it leans about the closing axis (`max_tilt`), and of the two finger
+  yaws (yaw, yaw + pi) it takes the one nearer the start pose. This posture is chosen once per
+  episode (`reset`) for the predicted pre-grasp and grasp poses.
 
 Motion is one joint-space reference that a `SmoothTracker` follows: at every step it re-plans a
 minimum-jerk quintic from its own current position/velocity/acceleration to the inverse

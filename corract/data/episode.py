@@ -7,7 +7,7 @@ episode_000000.hdf5
   /observations/qpos    (T, D) float32
   /observations/qvel    (T, D) float32     optional for foreign recordings
   /observations/effort  (T, D) float32     optional for foreign recordings
-  /observations/images/<camera>  (T, H, W, 3) uint8, chunked (1, H, W, 3)
+  /observations/images/<camera>  (T, H, W, 3) uint8, chunked (1, H, W, 3), gzip
   /action               (T, A) float32
   attrs: fps, sim, scenario (JSON), seed, success, relaxed_success, camera_names (JSON),
          joint_names (JSON, ours only)
@@ -33,6 +33,7 @@ import numpy as np
 EPISODE_GLOB = "episode_*.hdf5"
 STATE_FIELDS = ("qpos", "qvel", "effort")  # under /observations
 OPTIONAL_FIELDS = ("qvel", "effort")
+IMAGE_COMPRESSION = "gzip"  # level 4 (h5py's default)
 
 
 def episode_name(index: int) -> str:
@@ -134,8 +135,16 @@ def write_episode(
             grp = obs.create_group("images")
             for cam, frames in images.items():
                 frames = np.asarray(frames)
-                chunks = (1, *frames.shape[1:]) if frames.ndim == 4 and len(frames) else None
-                grp.create_dataset(cam, data=frames, chunks=chunks, track_times=False)
+                per_frame = frames.ndim == 4 and len(frames) > 0
+                grp.create_dataset(
+                    cam,
+                    data=frames,
+                    chunks=(1, *frames.shape[1:]) if per_frame else None,
+                    # gzip (standard HDF5, read transparently by h5py/ACT): rendered frames
+                    # shrink ~14x, at ~0.4 ms per frame to write
+                    compression=IMAGE_COMPRESSION if per_frame else None,
+                    track_times=False,
+                )
             f.create_dataset("action", data=np.asarray(action, dtype=np.float32), track_times=False)
         validate_episode(tmp, display_path=path)
         os.replace(tmp, path)

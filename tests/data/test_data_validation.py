@@ -117,6 +117,7 @@ def test_round_trip_of_one_episode(tmp_path: Path) -> None:
     assert (info.fps, info.seed, info.success, info.scenario) == (10.0, 5, True, ep["scenario"])
     with h5py.File(path) as f:
         assert f["observations/images/a"].chunks == (1, 16, 24, 3)  # ACT's per-frame chunks
+        assert f["observations/images/a"].compression == "gzip"
 
 
 def test_writer_refuses_bad_arrays(tmp_path: Path) -> None:

@@ -123,11 +123,13 @@ profiles:
            n_keypoints: 8, backbone_layers: 3, scheduler: ddim, num_inference_steps: 10}
   cpu:
     policy:
-      # 96x128 images; ResNet-18 truncated after layer3 (16x down): 6x8x256 features per camera.
+      # 96x128 images; the full ResNet-18 (32x down, as the paper): 3x4x512 features per camera,
+      # 36 visual tokens, 24 cost tokens (cost CNN 3x4 -> 2x3). d_model 256 keeps corract within
+      # 1.3x act and half the 100 ms control period (bench/latency.py).
       act: &act_cpu
-        {d_model: 256, dim_feedforward: 1024, n_heads: 8, backbone_layers: 3}
+        {d_model: 256, dim_feedforward: 1024, n_heads: 8, backbone_layers: 4}
       corract: {<<: *act_cpu}
-      dp: {down_dims: [128, 256, 512], n_keypoints: 32, backbone_layers: 3}
+      dp: {down_dims: [128, 256, 512], n_keypoints: 32, backbone_layers: 4}
   paper:
     sim: {control_hz: 30, image_height: 480, image_width: 640}
     data: {episodes: 50, image_height: 480, image_width: 640, chunk_size: 60}

@@ -1,0 +1,167 @@
+"""Per-policy `select_action` latency at batch 1, as in a closed loop.
+
+    .venv/bin/python bench/latency.py --profile cpu --out results/bench/latency_cpu.json
+
+Each policy is built at the profile's sizes (random weights: latency does not depend on them),
+put in eval mode and fed a stream of observations in which the previous frame of step t is the
+current frame of step t - 1, as a rollout gives it (so corract's F_{t-1} cache works as deployed).
+After `--warmup` calls, `--calls` (>= 50) calls are timed one by one; the JSON holds the median and
+p90 per policy, and the control period of the profile (1000 / sim.control_hz ms).
+
+ACT and corract query the network at every call (temporal aggregation). DP predicts a horizon
+every n_action_steps calls and pops its queue in between: its `median_ms` / `p90_ms` are over all
+calls like the others, and `chunk_ms` (median of the calls that ran the sampler) is also given in
+control periods (`chunk_control_periods`). Targets (cpu profile): corract <= 1.3x act and
+corract <= half the control period (`targets`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from corract.config import load_params  # noqa: E402
+from corract.policies import make_policy  # noqa: E402
+from corract.policies.summary import dummy_observation, features_from_params  # noqa: E402
+
+
+def _pct(values: list[float], q: float) -> float:
+    s = sorted(values)
+    i = min(len(s) - 1, max(0, round(q * (len(s) - 1))))
+    return s[i]
+
+
+def frame_stream(features, n_frames: int, seed: int):
+    """Cycle through n_frames random observations; prev_images of step t = images of t - 1."""
+    frames = [dummy_observation(features, (), 1, seed + i) for i in range(n_frames)]
+
+    def obs(t: int, prev_cameras: tuple[str, ...]) -> dict:
+        cur, prev = frames[t % n_frames], frames[(t - 1) % n_frames]
+        return {
+            "qpos": cur["qpos"],
+            "prev_qpos": prev["qpos"],
+            "images": cur["images"],
+            "prev_images": {c: prev["images"][c] for c in prev_cameras},
+        }
+
+    return obs
+
+
+def time_policy(policy, stream, warmup: int, calls: int, device: torch.device) -> dict:
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+    policy.eval().reset()
+    cams = policy.prev_cameras
+    move = lambda o: {
+        k: (
+            {c: v.to(device) for c, v in o[k].items()}
+            if isinstance(o[k], dict)
+            else o[k].to(device)
+        )
+        for k in o
+    }
+    times, model_calls = [], []
+    queue_len = lambda: len(policy._queue)
+    for t in range(warmup + calls):
+        obs = move(stream(t, cams))
+        ran_model = queue_len() == 0  # DP's sampler runs only when its queue is empty
+        sync()
+        t0 = time.perf_counter()
+        policy.select_action(obs)
+        sync()
+        dt = (time.perf_counter() - t0) * 1000.0
+        if t >= warmup:
+            times.append(dt)
+            if ran_model:
+                model_calls.append(dt)
+    out = {
+        "median_ms": statistics.median(times),
+        "p90_ms": _pct(times, 0.9),
+        "mean_ms": statistics.fmean(times),
+        "calls": calls,
+        "model_calls": len(model_calls),
+        "chunk_ms": statistics.median(model_calls) if model_calls else None,
+    }
+    if hasattr(policy, "cache_hits"):
+        out["cache_hits"], out["cache_misses"] = policy.cache_hits, policy.cache_misses
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--profile", default="cpu")
+    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--policies", default="act,corract,dp")
+    ap.add_argument("--calls", type=int, default=50, help="timed calls per policy (>= 50)")
+    ap.add_argument("--warmup", type=int, default=10)
+    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    if args.calls < 50:
+        ap.error("--calls must be at least 50")
+    threads = args.threads or os.cpu_count() or 1
+    torch.set_num_threads(threads)
+    device = torch.device(args.device)
+    params = load_params(profile=args.profile)
+    features = features_from_params(params)
+    stream = frame_stream(features, 4, args.seed)
+    period = 1000.0 / params.sim.control_hz
+    from rich.progress import track
+
+    results = {}
+    names = [n.strip() for n in args.policies.split(",") if n.strip()]
+    for name in track(names, description=f"latency @ {args.profile}"):
+        torch.manual_seed(args.seed)
+        policy = make_policy(name, params.policy_config(name), features, None, params.inference)
+        with torch.inference_mode():
+            r = time_policy(policy.to(device), stream, args.warmup, args.calls, device)
+        r["params"] = sum(p.numel() for p in policy.parameters())
+        r["median_control_periods"] = r["median_ms"] / period
+        if r["chunk_ms"] is not None:
+            r["chunk_control_periods"] = r["chunk_ms"] / period
+        results[name] = r
+        print(f"{name:8s} median {r['median_ms']:8.2f} ms  p90 {r['p90_ms']:8.2f} ms", flush=True)
+        del policy
+    out = {
+        "profile": args.profile,
+        "control_period_ms": period,
+        "policies": results,
+        "machine": {
+            "device": str(device),
+            "gpu": torch.cuda.get_device_name(device) if device.type == "cuda" else None,
+            "torch_threads": threads,
+            "cpu_count": os.cpu_count(),
+            "load_avg_at_start": os.getloadavg(),
+            "torch": torch.__version__,
+            "python": platform.python_version(),
+        },
+    }
+    if "act" in results and "corract" in results:
+        ratio = results["corract"]["median_ms"] / results["act"]["median_ms"]
+        out["targets"] = {
+            "corract_over_act": ratio,
+            "corract_over_act_max": 1.3,
+            "corract_over_half_period": results["corract"]["median_ms"] / (period / 2),
+            "met": ratio <= 1.3 and results["corract"]["median_ms"] <= period / 2,
+        }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_name(f".{args.out.name}.tmp")
+    tmp.write_text(json.dumps(out, indent=2))
+    os.replace(tmp, args.out)
+    print(json.dumps(out.get("targets", {}), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

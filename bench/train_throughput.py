@@ -139,6 +139,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ap.error(f"--policies: unknown {unknown}; registered: {registered_policies()}")
     pairs = args.pairs or REPO_ROOT / params.paths.pairs
     source = str(pairs)
+    load_start = os.getloadavg()[0]  # other work on the machine slows every number below
     with tempfile.TemporaryDirectory(prefix="corract-bench-") as tmp:
         attrs = dict(open_pairs(pairs).attrs) if pairs.exists() else {}
         size = (attrs.get("image_height"), attrs.get("image_width"))
@@ -157,6 +158,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "torch_threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
         "machine": platform.machine(),
+        "load_avg_1m": [round(load_start, 2), round(os.getloadavg()[0], 2)],  # start, end
         "warmup_steps": args.warmup,
         "policies": results,
     }

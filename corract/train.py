@@ -38,7 +38,7 @@ from torch import nn
 
 from corract.config import REPO_ROOT, Params, TrainConfig
 
-# Loss-dict entries that are not summed into the per-epoch summary line (diagnostics only).
+# Loss components shown in the per-epoch summary line, in this order (when a policy has them).
 _SUMMARY_ORDER = ("l1", "kl", "mse")
 
 
@@ -59,7 +59,7 @@ class PolicyModule(L.LightningModule):
         # Sample-weighted sums of each loss entry over the current epoch, per stage; read by
         # EpochSummary. Kept here (not from trainer.callback_metrics) because Lightning reduces
         # the epoch metrics only after the epoch-end hooks have run.
-        self.epoch_sums: dict[str, dict[str, float]] = {"train": {}, "val": {}}
+        self.epoch_sums: dict[str, dict[str, torch.Tensor]] = {"train": {}, "val": {}}
         self.epoch_counts: dict[str, int] = {"train": 0, "val": 0}
         self.val_done_at_step = -1  # global step at which the last full validation ended
 
@@ -82,7 +82,7 @@ class PolicyModule(L.LightningModule):
         )
         sums = self.epoch_sums[stage]
         for k, v in values.items():
-            sums[k] = sums.get(k, 0.0) + float(v) * batch_size
+            sums[k] = sums.get(k, 0.0) + v * batch_size  # stays on the device: no sync per step
         self.epoch_counts[stage] += batch_size
         return out["loss"]
 
@@ -109,7 +109,7 @@ class PolicyModule(L.LightningModule):
     def epoch_means(self, stage: str) -> dict[str, float]:
         """Sample-weighted means of each loss entry over the stage's current epoch."""
         n = self.epoch_counts[stage]
-        return {k: s / n for k, s in self.epoch_sums[stage].items()} if n else {}
+        return {k: float(s) / n for k, s in self.epoch_sums[stage].items()} if n else {}
 
     def configure_optimizers(self) -> torch.optim.Optimizer:
         cfg = self.train_cfg

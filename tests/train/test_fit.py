@@ -4,6 +4,7 @@ they leave, the `corract train run` command and its MLflow run."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from typer.testing import CliRunner
 from corract.policies.registry import registered_policies
 from corract.train import FitResult, fit
 
-STEPS = 2  # optimizer steps per run: a smoke epoch has 4, so runs stop mid-epoch
+STEPS = 2  # optimizer steps per run: an epoch has 4 (30 frames, batch 8): runs stop mid-epoch
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +53,7 @@ def test_each_policy_trains_and_its_checkpoint_reproduces_it(runs, name, smoke_p
     result = runs[name]
     m = result.metrics
     assert m["steps"] == STEPS and m["policy"] == name and m["profile"] == "smoke"
+    assert m["train_samples"] == STEPS * smoke_params.train.batch_size
     for key in ("train_loss", "val_loss", "samples_per_s", "wall_s"):
         assert np.isfinite(m[key]) and m[key] >= 0, key
     assert m["params"] == sum(p.numel() for p in result.policy.parameters())
@@ -152,3 +154,5 @@ def test_tracking_uri_defaults_to_the_repository_sqlite(smoke_params, monkeypatc
     assert tracking.tracking_uri(smoke_params) == "http://mlflow.example:5000"
     assert tracking.artifact_location("http://mlflow.example:5000") is None
     assert tracking.run_name("train", "dp", "cpu", 3) == "train-dp-cpu-s3"
+    assert tracking.sqlite_path("sqlite:///rel/m.db") == Path("rel/m.db")
+    assert tracking.sqlite_path("sqlite:////abs/m.db") == Path("/abs/m.db")

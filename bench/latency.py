@@ -12,7 +12,9 @@ ACT and corract query the network at every call (temporal aggregation). DP predi
 every n_action_steps calls and pops its queue in between: its `median_ms` / `p90_ms` are over all
 calls like the others, and `chunk_ms` (median of the calls that ran the sampler) is also given in
 control periods (`chunk_control_periods`). Targets (cpu profile): corract <= 1.3x act and
-corract <= half the control period (`targets`).
+corract <= half the control period (`targets`, on wall time). On a shared machine wall time
+includes waiting for a core; `cpu_median_ms` (process CPU time per call, meaningful with
+`--threads 1`) and `targets_cpu_time` give the load-independent figure.
 """
 
 from __future__ import annotations
@@ -70,24 +72,29 @@ def time_policy(policy, stream, warmup: int, calls: int, device: torch.device) -
         )
         for k in o
     }
-    times, model_calls = [], []
+    times, cpu_times, model_calls = [], [], []
     queue_len = lambda: len(policy._queue)
     for t in range(warmup + calls):
         obs = move(stream(t, cams))
         ran_model = queue_len() == 0  # DP's sampler runs only when its queue is empty
         sync()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         policy.select_action(obs)
         sync()
         dt = (time.perf_counter() - t0) * 1000.0
         if t >= warmup:
             times.append(dt)
+            cpu_times.append((time.process_time() - c0) * 1000.0)
             if ran_model:
                 model_calls.append(dt)
     out = {
         "median_ms": statistics.median(times),
         "p90_ms": _pct(times, 0.9),
         "mean_ms": statistics.fmean(times),
+        # CPU time of this process per call: with --threads 1 it is the compute time the call
+        # needs on a free core, whatever else the shared machine runs (wall time is not)
+        "cpu_median_ms": statistics.median(cpu_times),
+        "cpu_p90_ms": _pct(cpu_times, 0.9),
         "calls": calls,
         "model_calls": len(model_calls),
         "chunk_ms": statistics.median(model_calls) if model_calls else None,
@@ -131,7 +138,11 @@ def main(argv: list[str] | None = None) -> int:
         if r["chunk_ms"] is not None:
             r["chunk_control_periods"] = r["chunk_ms"] / period
         results[name] = r
-        print(f"{name:8s} median {r['median_ms']:8.2f} ms  p90 {r['p90_ms']:8.2f} ms", flush=True)
+        print(
+            f"{name:8s} median {r['median_ms']:8.2f} ms  p90 {r['p90_ms']:8.2f} ms  "
+            f"(cpu time: median {r['cpu_median_ms']:8.2f} ms  p90 {r['cpu_p90_ms']:8.2f} ms)",
+            flush=True,
+        )
         del policy
     out = {
         "profile": args.profile,
@@ -155,11 +166,17 @@ def main(argv: list[str] | None = None) -> int:
             "corract_over_half_period": results["corract"]["median_ms"] / (period / 2),
             "met": ratio <= 1.3 and results["corract"]["median_ms"] <= period / 2,
         }
+        cpu_ratio = results["corract"]["cpu_median_ms"] / results["act"]["cpu_median_ms"]
+        out["targets_cpu_time"] = {
+            "corract_over_act": cpu_ratio,
+            "corract_over_half_period": results["corract"]["cpu_median_ms"] / (period / 2),
+            "met": cpu_ratio <= 1.3 and results["corract"]["cpu_median_ms"] <= period / 2,
+        }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_name(f".{args.out.name}.tmp")
     tmp.write_text(json.dumps(out, indent=2))
     os.replace(tmp, args.out)
-    print(json.dumps(out.get("targets", {}), indent=2))
+    print(json.dumps({k: out.get(k) for k in ("targets", "targets_cpu_time")}, indent=2))
     return 0
 
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from corract.nn.transformer import EncoderLayer, FeedForward, sine_2d
+from corract.nn.transformer import Attention, EncoderLayer, FeedForward, sine_2d
 
 
 def cost_volume(f_t: Tensor, f_prev: Tensor, scale: bool = True) -> Tensor:
@@ -109,7 +109,7 @@ class LatentCrossAttention(nn.Module):
         super().__init__()
         self.latents = nn.Parameter(torch.randn(n_latents, d) * 0.02)
         self.token_pos = nn.Parameter(torch.randn(n_tokens, d) * 0.02)
-        self.attn = nn.MultiheadAttention(d, n_heads, dropout=dropout, batch_first=True)
+        self.attn = Attention(d, n_heads, dropout)
         self.ff = FeedForward(d, dim_ff, dropout)
         self.norm_kv, self.norm1, self.norm2 = nn.LayerNorm(d), nn.LayerNorm(d), nn.LayerNorm(d)
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 
@@ -45,6 +46,48 @@ def _with_pos(x: Tensor, pos: Tensor | None) -> Tensor:
     return x if pos is None else x + pos
 
 
+class Attention(nn.Module):
+    """Batch-first multi-head attention on `F.scaled_dot_product_attention`.
+
+    The maths of `nn.MultiheadAttention` (separate q/k/v projections, output projection, key
+    padding mask with True = ignore) with far less per-call overhead, which dominates at batch 1
+    on the short sequences of the correlation blocks (row/column attention over 3-20 tokens).
+    Returns `(output, None)` like `nn.MultiheadAttention(..., need_weights=False)`.
+    """
+
+    def __init__(self, d_model: int, n_heads: int, dropout: float = 0.0) -> None:
+        super().__init__()
+        if d_model % n_heads:
+            raise ValueError(f"d_model ({d_model}) must be a multiple of n_heads ({n_heads})")
+        self.q_proj, self.k_proj, self.v_proj, self.out_proj = (
+            nn.Linear(d_model, d_model) for _ in range(4)
+        )
+        for lin in (self.q_proj, self.k_proj, self.v_proj):
+            nn.init.xavier_uniform_(lin.weight)
+            nn.init.zeros_(lin.bias)
+        nn.init.zeros_(self.out_proj.bias)
+        self.n_heads, self.dropout = n_heads, dropout
+
+    def forward(
+        self,
+        query: Tensor,
+        key: Tensor,
+        value: Tensor,
+        key_padding_mask: Tensor | None = None,
+        need_weights: bool = False,
+    ) -> tuple[Tensor, None]:
+        b, lq, d = query.shape
+        lk, h = key.shape[1], self.n_heads
+        q = self.q_proj(query).view(b, lq, h, d // h).transpose(1, 2)  # (B, h, Lq, d/h)
+        k = self.k_proj(key).view(b, lk, h, d // h).transpose(1, 2)  # (B, h, Lk, d/h)
+        v = self.v_proj(value).view(b, lk, h, d // h).transpose(1, 2)
+        mask = None if key_padding_mask is None else ~key_padding_mask[:, None, None, :]
+        o = F.scaled_dot_product_attention(
+            q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
+        )  # (B, h, Lq, d/h)
+        return self.out_proj(o.transpose(1, 2).reshape(b, lq, d)), None  # (B, Lq, d)
+
+
 class FeedForward(nn.Module):
     def __init__(self, d_model: int, dim_ff: int, dropout: float) -> None:
         super().__init__()
@@ -66,7 +109,7 @@ class EncoderLayer(nn.Module):
         self, d_model: int, n_heads: int, dim_ff: int, dropout: float, pre_norm: bool = False
     ) -> None:
         super().__init__()
-        self.attn = nn.MultiheadAttention(d_model, n_heads, dropout=dropout, batch_first=True)
+        self.attn = Attention(d_model, n_heads, dropout)
         self.ff = FeedForward(d_model, dim_ff, dropout)
         self.norm1, self.norm2 = nn.LayerNorm(d_model), nn.LayerNorm(d_model)
         self.drop1, self.drop2 = nn.Dropout(dropout), nn.Dropout(dropout)
@@ -93,8 +136,8 @@ class DecoderLayer(nn.Module):
         self, d_model: int, n_heads: int, dim_ff: int, dropout: float, pre_norm: bool = False
     ) -> None:
         super().__init__()
-        self.self_attn = nn.MultiheadAttention(d_model, n_heads, dropout=dropout, batch_first=True)
-        self.cross_attn = nn.MultiheadAttention(d_model, n_heads, dropout=dropout, batch_first=True)
+        self.self_attn = Attention(d_model, n_heads, dropout)
+        self.cross_attn = Attention(d_model, n_heads, dropout)
         self.ff = FeedForward(d_model, dim_ff, dropout)
         self.norm1, self.norm2, self.norm3 = (nn.LayerNorm(d_model) for _ in range(3))
         self.drop1, self.drop2, self.drop3 = (nn.Dropout(dropout) for _ in range(3))

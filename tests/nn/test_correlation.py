@@ -79,3 +79,23 @@ def test_spatial_attention_mixes_along_rows_and_columns_only_through_blocks() ->
         changed = (a - b).abs().amax(dim=(0, 3)) > 1e-6  # (H, W)
         assert bool(changed[0, 0])
         assert bool(changed[1:, 1:].any()) == mixes
+
+
+def test_attention_equals_torch_multihead_attention() -> None:
+    from corract.nn.transformer import Attention
+
+    torch.manual_seed(0)
+    ref = torch.nn.MultiheadAttention(16, 4, batch_first=True)
+    mine = Attention(16, 4)
+    w, b = ref.in_proj_weight.detach(), ref.in_proj_bias.detach()
+    with torch.no_grad():
+        for i, lin in enumerate((mine.q_proj, mine.k_proj, mine.v_proj)):
+            lin.weight.copy_(w[16 * i : 16 * (i + 1)])
+            lin.bias.copy_(b[16 * i : 16 * (i + 1)])
+        mine.out_proj.weight.copy_(ref.out_proj.weight)
+        mine.out_proj.bias.copy_(ref.out_proj.bias)
+    q, k, v = torch.randn(2, 5, 16), torch.randn(2, 7, 16), torch.randn(2, 7, 16)
+    pad = torch.zeros(2, 7, dtype=torch.bool)
+    pad[0, -3:] = True
+    expect = ref(q, k, v, key_padding_mask=pad, need_weights=False)[0]
+    torch.testing.assert_close(mine(q, k, v, key_padding_mask=pad)[0], expect)

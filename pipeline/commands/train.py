@@ -63,17 +63,22 @@ def run(
         logger = tracking.make_logger(params, policy)
         logger.log_hyperparams(tracking.flat_params(params, policy, pairs=str(pairs), out=str(out)))
         extra["mlflow_run_id"] = logger.run_id
-    result = fit(
-        params,
-        policy,
-        pairs,
-        out,
-        epochs=epochs,
-        max_steps=max_steps,
-        loggers=[logger] if logger is not None else None,
-        progress=progress,
-        extra=extra,
-    )
+    try:
+        result = fit(
+            params,
+            policy,
+            pairs,
+            out,
+            epochs=epochs,
+            max_steps=max_steps,
+            loggers=[logger] if logger is not None else None,
+            progress=progress,
+            extra=extra,
+        )
+    except BaseException:
+        if logger is not None:  # errors before Trainer.fit would leave the run RUNNING
+            logger.finalize("failed")
+        raise
     if result.checkpoint is None:  # a non-zero DDP rank: rank zero writes and logs
         return
     metrics_path = result.checkpoint.with_suffix(".json")

@@ -156,3 +156,25 @@ def test_tracking_uri_defaults_to_the_repository_sqlite(smoke_params, monkeypatc
     assert tracking.run_name("train", "dp", "cpu", 3) == "train-dp-cpu-s3"
     assert tracking.sqlite_path("sqlite:///rel/m.db") == Path("rel/m.db")
     assert tracking.sqlite_path("sqlite:////abs/m.db") == Path("/abs/m.db")
+
+
+def test_a_run_that_fails_is_marked_failed(tmp_path, mlflow_uri, monkeypatch):
+    """A folder that is not a pair cache: a clear error naming it, and the MLflow run FAILED."""
+    from mlflow import MlflowClient
+
+    from pipeline import tracking
+    from pipeline.cli import app
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_uri)
+    bogus = tmp_path / "not-pairs.zarr"
+    bogus.mkdir()
+    args = ["train", "run", "--policy", "corract", "--profile", "smoke", "--pairs", str(bogus)]
+    res = CliRunner().invoke(app, [*args, "--out", str(tmp_path / "c.ckpt")])
+    assert res.exit_code != 0 and str(bogus) in str(res.exception)
+    client = MlflowClient(tracking_uri=mlflow_uri)
+    exp = client.get_experiment_by_name(tracking.EXPERIMENT)
+    (run,) = client.search_runs(
+        [exp.experiment_id], "attributes.run_name = 'train-corract-smoke-s0'"
+    )
+    assert run.info.status == "FAILED"
+    assert not (tmp_path / "c.ckpt").exists()

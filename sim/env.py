@@ -144,7 +144,7 @@ class CaptureEnv(gym.Env):
         self.platform.step_physics(self.config.substeps)
         self._step += 1
         self._grasped = self.platform.update_grasp()
-        speed = float(np.linalg.norm(self.platform.target_velocity()[:2]))
+        speed = float(np.linalg.norm(self.platform.measured_velocity()[:2]))
         at_rest = self._grasped and speed < self.config.rest_speed
         self._hold = self._hold + self.config.control_dt if at_rest else 0.0
         lost = not self.platform.in_workspace()
@@ -179,7 +179,7 @@ class CaptureEnv(gym.Env):
 
     def _info(self, lost: bool, outcome: dict | None) -> dict[str, Any]:
         pl = self.platform
-        vel = pl.target_velocity()
+        vel = pl.measured_velocity()
         metrics = joint_metrics(np.array(self._targets), self.config.control_dt)
         return {
             "is_success": bool(outcome and outcome["is_success"]),

@@ -40,6 +40,7 @@ below 0.01 mm/s.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -85,12 +86,25 @@ MARKER_RGBA = ((0.8, 0.2, 0.2, 1.0), (0.2, 0.3, 0.75, 1.0), (0.85, 0.8, 0.2, 1.0
 HOME_Q = np.array([0.0, 1.2, -1.3, 0.0, 1.0, 0.0])
 
 
+class _DirectClient(bullet_client.BulletClient):
+    """A `p.DIRECT` BulletClient connected without `options=''`.
+
+    BulletClient passes `options=''`, which makes PyBullet print `argv[0]=` on stdout and so
+    corrupts any command that writes JSON there; a plain `p.connect(p.DIRECT)` prints nothing.
+    """
+
+    def __init__(self) -> None:  # the parent's __init__ would connect with options=''
+        self._shapes = {}
+        self._pid = os.getpid()
+        self._client = p.connect(p.DIRECT)
+
+
 class Platform:
     """Arm, stage and workpiece in their own PyBullet client (always `p.DIRECT`)."""
 
     def __init__(self, config: SimConfig) -> None:
         self.config = config
-        self.bc = bullet_client.BulletClient(connection_mode=p.DIRECT)
+        self.bc = _DirectClient()
         self.client: int = self.bc._client
         self.dt = 1.0 / config.physics_hz
         bc = self.bc
@@ -138,6 +152,7 @@ class Platform:
         self.stage_velocity = np.zeros(2)
         self._last_stage_v = np.zeros(2)
         self.last_contact_force = np.zeros(2)
+        self._measured_velocity: np.ndarray | None = None
         self.gripper_target = GRIPPER_STROKE
         self.joint_targets = HOME_Q.copy()
         self._ticked = False
@@ -202,6 +217,7 @@ class Platform:
         self._last_stage_v = v.copy()
         self.last_contact_force = np.zeros(2)
         self._ticked = False  # PyBullet keeps the last episode's motor torques until a tick
+        self._measured_velocity = None
         self.set_targets(arm_q, gripper_opening)
 
     def set_targets(self, q: np.ndarray, gripper_opening: float) -> tuple[np.ndarray, float]:
@@ -249,6 +265,7 @@ class Platform:
         motors, step, states = p.setJointMotorControlArray, p.stepSimulation, p.getJointStates
         dt, m, res = self.dt, self.target_mass, SENSOR_RESOLUTION
         joints = [*xy, self._bearing]
+        start = [s[0] for s in states(stage, joints, physicsClientId=cid)]
         vx, vy = (float(x) for x in self.stage_velocity)
         lvx, lvy = (float(x) for x in self._last_stage_v)
         fcx = fcy = 0.0
@@ -283,6 +300,9 @@ class Platform:
         self.stage_velocity = np.array((vx, vy))
         self._last_stage_v = np.array((lvx, lvy))
         self.last_contact_force = np.array((fcx, fcy))
+        if ticks > 0:
+            end = [s[0] for s in states(stage, joints, physicsClientId=cid)]
+            self._measured_velocity = (np.array(end) - np.array(start)) / (ticks * dt)
 
     # ---------------------------------------------------------------- state
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -309,6 +329,19 @@ class Platform:
         """vx, vy (m/s) and yaw rate (rad/s) of the workpiece."""
         sx, sy, br = self.bc.getJointStates(self.target_id, [*self._stage_xy, self._bearing])
         return np.array([sx[1], sy[1], br[1]])
+
+    def measured_velocity(self) -> np.ndarray:
+        """vx, vy, yaw rate of the workpiece from its displacement over the last `step_physics`.
+
+        This is what the bench's encoders see, and what `rest` is judged on. The joint-state
+        velocity (`target_velocity`) can carry a solver limit cycle while the stage is pinned by a
+        grasp (the stiff velocity loop against the grasp constraint flips sign every tick, with an
+        even number of ticks per step it reads as a constant 1-2 mm/s while nothing moves).
+        Right after `reset` (no tick yet) it is the joint-state velocity.
+        """
+        if self._measured_velocity is None:
+            return self.target_velocity()
+        return self._measured_velocity.copy()
 
     def stage_position(self) -> np.ndarray:
         return np.array([s[0] for s in self.bc.getJointStates(self.target_id, self._stage_xy)])

@@ -181,3 +181,26 @@ def test_target_rebounds_from_a_hit_on_the_gripper():
         assert pl.grasp_features()[0][0] > tcp[0]  # and it did not pass through the fingers
     finally:
         pl.close()
+
+
+def test_measured_velocity_is_the_displacement_over_the_step(platform):
+    v0 = np.array([-0.008, 0.003])
+    platform.reset(HOME_Q, GRIPPER_STROKE, np.array([0.5, 0.02]), 0.0, v0)
+    np.testing.assert_allclose(platform.measured_velocity()[:2], v0)  # before any tick
+    x0 = platform.stage_position()
+    ticks = SimConfig().substeps
+    platform.step_physics(ticks)
+    moved = (platform.stage_position() - x0) / (ticks * platform.dt)
+    np.testing.assert_allclose(platform.measured_velocity()[:2], moved, atol=1e-9)
+    np.testing.assert_allclose(moved, v0, rtol=1e-3)
+
+
+def test_creating_a_platform_prints_nothing_on_stdout():
+    import subprocess
+    import sys
+
+    code = (
+        "from sim.config import SimConfig; from sim.platform import Platform; Platform(SimConfig())"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout == ""

@@ -133,7 +133,10 @@ def main(argv: list[str] | None = None) -> int:
         policy = make_policy(name, params.policy_config(name), features, None, params.inference)
         with torch.inference_mode():
             r = time_policy(policy.to(device), stream, args.warmup, args.calls, device)
-        r["params"] = sum(p.numel() for p in policy.parameters())
+        ema = getattr(policy, "ema_model", None)  # DP's EMA copy is not extra model size
+        r["params"] = sum(p.numel() for p in policy.parameters()) - (
+            0 if ema is None else sum(p.numel() for p in ema.parameters())
+        )
         r["median_control_periods"] = r["median_ms"] / period
         if r["chunk_ms"] is not None:
             r["chunk_control_periods"] = r["chunk_ms"] / period

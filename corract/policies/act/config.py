@@ -28,6 +28,8 @@ class ACTConfig:
     query_pos: Literal["fixed", "learned"] = "fixed"
     # ResNet-18 depth: 4 = full (32x down, 512 ch); 3 = truncated after layer3 (16x down, 256 ch).
     backbone_layers: int = 4
+    # ACT freezes BatchNorm because it starts from ImageNet weights; from scratch (the default
+    # here: nothing can be downloaded) the statistics must be learned, so plain BatchNorm.
     backbone_norm: Literal["batch", "group"] = "batch"
     backbone_weights: str | None = None  # a torchvision resnet18 state_dict saved with torch.save
 

@@ -23,10 +23,12 @@ zero's own averages (the logged epoch metrics are synchronised across ranks).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -225,6 +227,22 @@ def build_policy(params: Params, name: str, features: dict, stats: dict) -> nn.M
     return make_policy(name, params.policy_config(name), features, stats, params.inference)
 
 
+@contextlib.contextmanager
+def torch_flags_restored() -> Iterator[None]:
+    """Restore torch's process-wide determinism flags, which `L.Trainer(deterministic=...)` sets,
+    so training inside a longer process (tests, sweeps) does not change code that runs after."""
+    saved = (
+        torch.are_deterministic_algorithms_enabled(),
+        torch.is_deterministic_algorithms_warn_only_enabled(),
+        torch.backends.cudnn.benchmark,
+    )
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(saved[0], warn_only=saved[1])
+        torch.backends.cudnn.benchmark = saved[2]
+
+
 def make_trainer(
     cfg: TrainConfig, loggers: list | None, callbacks: list[Callback], progress: bool
 ) -> L.Trainer:
@@ -298,12 +316,13 @@ def fit(
     dm = probe if prev == () else make_datamodule(params, pairs, prev)
     module = PolicyModule(policy, cfg)
     summary = EpochSummary()
-    trainer = make_trainer(cfg, loggers, [summary], progress)
-    trainer.fit(module, datamodule=dm)
-    has_val = len(getattr(dm, "val_set", None) or ()) > 0
-    if has_val and module.val_done_at_step != trainer.global_step:
-        # Stopped by max_steps mid-epoch: measure the final weights on the validation split.
-        trainer.validate(module, datamodule=dm, verbose=False)
+    with torch_flags_restored():
+        trainer = make_trainer(cfg, loggers, [summary], progress)
+        trainer.fit(module, datamodule=dm)
+        has_val = len(getattr(dm, "val_set", None) or ()) > 0
+        if has_val and module.val_done_at_step != trainer.global_step:
+            # Stopped by max_steps mid-epoch: measure the final weights on the validation split.
+            trainer.validate(module, datamodule=dm, verbose=False)
     val_final = module.epoch_means("val") if module.val_done_at_step >= 0 else {}
     train_final = summary.history[-1] if summary.history else {}
 

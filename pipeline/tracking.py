@@ -59,7 +59,8 @@ def ensure_experiment(uri: str, name: str = EXPERIMENT) -> str:
     from mlflow.exceptions import MlflowException
 
     db = sqlite_path(uri)
-    lock_path = db.with_name(db.name + ".lock") if db is not None else None
+    # The lock lives in the (git-ignored) artifact folder beside the database.
+    lock_path = db.resolve().parent / ARTIFACT_DIR / ".create.lock" if db is not None else None
     if lock_path is not None:
         lock_path.parent.mkdir(parents=True, exist_ok=True)
     with open(lock_path or os.devnull, "a") as lock:

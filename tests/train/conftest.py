@@ -56,6 +56,15 @@ def synthetic_pairs(root: Path, params: Params, episodes: int = EPISODES, frames
     return build_pairs(store, root / "pairs.zarr", params.data, progress=False)
 
 
+@pytest.fixture(autouse=True)
+def _restore_torch_flags():
+    """Trainers built directly in these tests set torch's global determinism flags."""
+    from corract.train import torch_flags_restored
+
+    with torch_flags_restored():
+        yield
+
+
 @pytest.fixture(scope="session")
 def smoke_params() -> Params:
     return load_params(profile="smoke")

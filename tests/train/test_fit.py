@@ -54,6 +54,7 @@ def test_each_policy_trains_and_its_checkpoint_reproduces_it(runs, name, smoke_p
     m = result.metrics
     assert m["steps"] == STEPS and m["policy"] == name and m["profile"] == "smoke"
     assert m["train_samples"] == STEPS * smoke_params.train.batch_size
+    assert not torch.are_deterministic_algorithms_enabled()  # fit restored the global flag
     for key in ("train_loss", "val_loss", "samples_per_s", "wall_s"):
         assert np.isfinite(m[key]) and m[key] >= 0, key
     assert m["params"] == sum(p.numel() for p in result.policy.parameters())

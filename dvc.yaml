@@ -1,0 +1,86 @@
+# corract's pipeline. Every stage command is a `corract ...` call a user can also run by hand;
+# `dvc repro` runs them in order, `dvc repro pairs` stops after the data stages. Every output is
+# written under a temporary name and renamed into place, so a killed stage leaves nothing DVC
+# would accept. `profile` and `profiles` are parameters: the chosen profile's overrides change
+# what each stage makes (CORRACT_PROFILE in the environment is NOT seen by DVC: change
+# `profile:` in params.yaml to switch the pipeline's profile).
+#
+#   record -> ingest -> pairs -> train@{act,corract,dp}
+#
+# The MLflow run of each train stage goes to mlflow.db (not a DVC output: the tracking database is
+# shared by every stage and sweep); `corract train init-tracking` runs first so parallel stages
+# never race on creating it.
+stages:
+  record:
+    cmd: corract data record --out data/episodes
+    deps:
+      - sim
+      - corract/data/record.py
+      - corract/data/episode.py
+      - corract/data/atomic.py
+    params:
+      - sim
+      - data.train_scenario
+      - data.episodes
+      - data.keep_failed
+      - seed
+      - profile
+      - profiles
+    outs:
+      - data/episodes
+  ingest:
+    cmd: corract data ingest data/episodes --out data/episodes.zarr
+    deps:
+      - data/episodes
+      - corract/data/ingest.py
+      - corract/data/episode.py
+      - corract/data/zarr_io.py
+      - corract/data/atomic.py
+    outs:
+      - data/episodes.zarr
+  pairs:
+    cmd: corract data pairs --store data/episodes.zarr --out data/pairs.zarr
+    deps:
+      - data/episodes.zarr
+      - corract/data/pairs.py
+      - corract/data/zarr_io.py
+      - corract/data/atomic.py
+    params:
+      - data.image_height
+      - data.image_width
+      - data.correlation_camera
+      - data.pair_gap
+      - data.chunk_size
+      - data.std_min
+      - profile
+      - profiles
+    outs:
+      - data/pairs.zarr
+  train:
+    matrix:
+      policy: [act, corract, dp]
+    cmd: corract train init-tracking && corract train run --policy ${item.policy}
+    deps:
+      - corract/train.py
+      - corract/config.py
+      - corract/policies
+      - corract/nn
+      - corract/data/dataset.py
+      - corract/data/pairs.py
+      - corract/data/zarr_io.py
+      - pipeline/tracking.py
+      - pipeline/commands/train.py
+      - data/pairs.zarr
+    params:
+      - train
+      - policy.${item.policy}
+      - data
+      - profile
+      - seed
+      # the profile overrides live here: a changed profile section changes what is trained
+      - profiles
+    outs:
+      - models/${item.policy}.ckpt
+    metrics:
+      - models/${item.policy}.json:
+          cache: false

@@ -192,7 +192,8 @@ class FitResult:
 
 
 def count_parameters(module: nn.Module) -> int:
-    return sum(p.numel() for p in module.parameters())
+    """Trainable parameters: the model's size (DP's EMA copy does not train, so not counted)."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:

@@ -57,7 +57,7 @@ def test_each_policy_trains_and_its_checkpoint_reproduces_it(runs, name, smoke_p
     assert not torch.are_deterministic_algorithms_enabled()  # fit restored the global flag
     for key in ("train_loss", "val_loss", "samples_per_s", "wall_s"):
         assert np.isfinite(m[key]) and m[key] >= 0, key
-    assert m["params"] == sum(p.numel() for p in result.policy.parameters())
+    assert m["params"] == sum(p.numel() for p in result.policy.parameters() if p.requires_grad)
     assert json.loads(result.checkpoint.with_suffix(".json").read_text()) == pytest.approx(m)
 
     payload = torch.load(result.checkpoint, map_location="cpu", weights_only=True)

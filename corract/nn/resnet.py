@@ -66,29 +66,6 @@ def _init(module: nn.Module) -> None:
             nn.init.zeros_(m.bias)
 
 
-class ResNet18(nn.Module):
-    """The full classifier, key-for-key torchvision's `resnet18()` (1000 classes)."""
-
-    def __init__(self, num_classes: int = 1000, norm: Norm = "batch") -> None:
-        super().__init__()
-        self.conv1 = nn.Conv2d(3, 64, 7, 2, 3, bias=False)
-        self.bn1 = _norm(64, norm)
-        self.relu = nn.ReLU(inplace=True)
-        self.maxpool = nn.MaxPool2d(3, 2, 1)
-        self.layer1 = _stage(64, 64, 1, norm)
-        self.layer2 = _stage(64, 128, 2, norm)
-        self.layer3 = _stage(128, 256, 2, norm)
-        self.layer4 = _stage(256, 512, 2, norm)
-        self.avgpool = nn.AdaptiveAvgPool2d((1, 1))
-        self.fc = nn.Linear(512, num_classes)
-        _init(self)
-
-    def forward(self, x: Tensor) -> Tensor:
-        x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
-        x = self.layer4(self.layer3(self.layer2(self.layer1(x))))
-        return self.fc(torch.flatten(self.avgpool(x), 1))  # (B, classes)
-
-
 class ResNetBackbone(nn.Module):
     """ResNet-18 feature trunk: (B, 3, H, W) -> (B, C, H/s, W/s).
 
@@ -131,6 +108,19 @@ class ResNetBackbone(nn.Module):
         for _ in range(self.stride.bit_length() - 1):
             h, w = (h + 1) // 2, (w + 1) // 2
         return h, w
+
+
+class ResNet18(ResNetBackbone):
+    """The full classifier, key-for-key torchvision's `resnet18()` (1000 classes)."""
+
+    def __init__(self, num_classes: int = 1000, norm: Norm = "batch") -> None:
+        super().__init__(layers=4, norm=norm)
+        self.avgpool = nn.AdaptiveAvgPool2d((1, 1))
+        self.fc = nn.Linear(512, num_classes)
+
+    def forward(self, x: Tensor) -> Tensor:
+        x = super().forward(x)  # (B, 512, H/32, W/32)
+        return self.fc(torch.flatten(self.avgpool(x), 1))  # (B, classes)
 
 
 def torchvision_resnet18_shapes() -> dict[str, tuple[int, ...]]:

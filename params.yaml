@@ -122,10 +122,14 @@ profiles:
       dp: {horizon: 8, n_action_steps: 4, down_dims: [32, 64], diffusion_step_embed_dim: 32,
            n_keypoints: 8, backbone_layers: 3, scheduler: ddim, num_inference_steps: 10}
   cpu:
+    # Training here runs at about 13 (act), 8 (corract) and 9 (dp) samples/s on 2 cores
+    # (bench/train_throughput.py): 3 epochs over the 50 demonstrations take about 0.5, 0.7 and
+    # 0.65 h; 20 epochs would take about a day.
+    train: {epochs: 3}
     policy:
       # 96x128 images; the full ResNet-18 (32x down, as the paper): 3x4x512 features per camera,
-      # 36 visual tokens, 24 cost tokens (cost CNN 3x4 -> 2x3). d_model 256 keeps corract within
-      # 1.3x act and half the 100 ms control period (bench/latency.py).
+      # 36 visual tokens, 24 cost tokens (cost CNN 3x4 -> 2x3), d_model 256. Latency against the
+      # 100 ms control period: bench/latency.py --profile cpu.
       act: &act_cpu
         {d_model: 256, dim_feedforward: 1024, n_heads: 8, backbone_layers: 4}
       corract: {<<: *act_cpu}

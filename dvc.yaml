@@ -1,9 +1,11 @@
 # corract's pipeline. Every stage command is a `corract ...` call a user can also run by hand;
 # `dvc repro` runs them in order, `dvc repro pairs` stops after the data stages. Every output is
 # written under a temporary name and renamed into place, so a killed stage leaves nothing DVC
-# would accept. `profile` and `profiles` are parameters: the chosen profile's overrides change
-# what each stage makes (CORRACT_PROFILE in the environment is NOT seen by DVC: change
-# `profile:` in params.yaml to switch the pipeline's profile).
+# would accept. `profile` and the overrides `profiles.<p>.<section>` of the sections a stage reads
+# are its parameters (every profile's: DVC cannot tell which one is active, so editing another
+# profile's section of the same name reruns the stage too). Every profile lists every section,
+# possibly empty. CORRACT_PROFILE in the environment is NOT seen by DVC: change `profile:` in
+# params.yaml to switch the pipeline's profile.
 #
 #   record -> ingest -> pairs -> train@{act,corract,dp}
 #
@@ -25,7 +27,12 @@ stages:
       - data.keep_failed
       - seed
       - profile
-      - profiles
+      - profiles.smoke.sim
+      - profiles.cpu.sim
+      - profiles.paper.sim
+      - profiles.smoke.data
+      - profiles.cpu.data
+      - profiles.paper.data
     outs:
       - data/episodes
   ingest:
@@ -53,7 +60,9 @@ stages:
       - data.chunk_size
       - data.std_min
       - profile
-      - profiles
+      - profiles.smoke.data
+      - profiles.cpu.data
+      - profiles.paper.data
     outs:
       - data/pairs.zarr
   train:
@@ -77,8 +86,16 @@ stages:
       - data
       - profile
       - seed
-      # the profile overrides live here: a changed profile section changes what is trained
-      - profiles
+      # the profile overrides of these sections (every profile: DVC cannot tell which is active)
+      - profiles.smoke.train
+      - profiles.cpu.train
+      - profiles.paper.train
+      - profiles.smoke.policy
+      - profiles.cpu.policy
+      - profiles.paper.policy
+      - profiles.smoke.data
+      - profiles.cpu.data
+      - profiles.paper.data
     outs:
       - models/${item.policy}.ckpt
     metrics:

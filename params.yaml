@@ -122,6 +122,8 @@ profiles:
       dp: {horizon: 8, n_action_steps: 4, down_dims: [32, 64], diffusion_step_embed_dim: 32,
            n_keypoints: 8, backbone_layers: 3, scheduler: ddim, num_inference_steps: 10}
   cpu:
+    sim: {}
+    data: {}
     # Training here runs at about 13 (act), 8 (corract) and 9 (dp) samples/s on 2 cores
     # (bench/train_throughput.py): 3 epochs over the 50 demonstrations take about 0.5, 0.7 and
     # 0.65 h; 20 epochs would take about a day.
@@ -138,4 +140,5 @@ profiles:
     sim: {control_hz: 30, image_height: 480, image_width: 640}
     data: {episodes: 50, image_height: 480, image_width: 640, chunk_size: 60}
     train: {epochs: 100, batch_size: 8, accelerator: auto, lr: 1.0e-5, lr_backbone: 1.0e-5}
+    policy: {}
     eval: {episodes: 50}

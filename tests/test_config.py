@@ -99,3 +99,16 @@ def test_cli_reports_config_error_and_exits_nonzero(tmp_path, monkeypatch) -> No
     assert out.returncode == 2
     assert "profile: expected one of" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_dvc_stage_params_exist_in_params_yaml(raw: dict) -> None:
+    """DVC fails a stage whose params key is missing; every profile must list what stages read."""
+    dvc = yaml.safe_load((DEFAULT_PARAMS.parent / "dvc.yaml").read_text())
+    for name, stage in dvc["stages"].items():
+        for key in stage.get("params", []):
+            node = raw
+            for part in key.split("."):
+                if "${" in part:  # a matrix item: checked through the policy registry
+                    break
+                assert isinstance(node, dict) and part in node, f"dvc.yaml {name}: params {key}"
+                node = node[part]

@@ -12,7 +12,7 @@ ACT and corract query the network at every call (temporal aggregation). DP predi
 every n_action_steps calls and pops its queue in between: its `median_ms` / `p90_ms` are over all
 calls like the others, and `chunk_ms` (median of the calls that ran the sampler) is also given in
 control periods (`chunk_control_periods`). `--reference` times ACT / corract with their eval-mode
-shortcuts off (`fast_inference = False`: the trained modules, BatchNorm not folded).
+shortcuts off (`fast_inference = False`: the trained modules, every op at the thread count).
 
 Targets (cpu profile): corract <= 1.3x act and corract <= half the control period (`targets`,
 on wall time). On a shared machine wall time includes waiting for a core; `cpu_median_ms`

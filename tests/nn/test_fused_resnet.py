@@ -1,4 +1,4 @@
-"""BatchNorm-folded / grouped ResNet trunks equal the trained trunks; the weights key."""
+"""BatchNorm-folded / grouped ResNet trunks equal the trained trunks; the thread helper restores."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import torch
 
 from corract.nn.fused_resnet import FusedBackbones, watched_tensors, weights_key
 from corract.nn.resnet import ResNetBackbone
+from corract.nn.threads import intra_op_threads
 
 
 def _trunk(layers: int, seed: int) -> ResNetBackbone:
@@ -62,3 +63,15 @@ def test_weights_key_tracks_in_place_updates_and_moves() -> None:
     key = weights_key(watched)
     bb.to(torch.float64)  # a move or cast gives new storage
     assert weights_key(watched) != key
+
+
+def test_intra_op_threads_restores() -> None:
+    torch.set_num_threads(2)
+    with intra_op_threads(1):
+        assert torch.get_num_threads() == 1
+    assert torch.get_num_threads() == 2
+    with pytest.raises(RuntimeError), intra_op_threads(1):
+        raise RuntimeError("boom")
+    assert torch.get_num_threads() == 2
+    with pytest.raises(ValueError, match=">= 1"), intra_op_threads(0):
+        pass

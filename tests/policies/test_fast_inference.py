@@ -1,4 +1,4 @@
-"""ACT / corract inference shortcuts (BatchNorm-folded backbones) change no output."""
+"""ACT / corract inference shortcuts (folded backbones, one-thread correlation) change no output."""
 
 from __future__ import annotations
 
@@ -44,7 +44,9 @@ def test_fast_inference_equals_the_reference_path(name, smoke_features, make_bat
     policy.fast_inference = False
     ref = _rollout(policy, frames, qpos, cam)
     policy.fast_inference = True
+    torch.set_num_threads(2)  # so the one-thread correlation block really switches
     fast = _rollout(policy, frames, qpos, cam)
+    assert torch.get_num_threads() == 2
     assert policy._folded is not None  # the shortcut ran
     for r, o in zip(ref[0] + ref[1], fast[0] + fast[1], strict=True):
         torch.testing.assert_close(o, r, rtol=1e-4, atol=1e-5)

@@ -18,6 +18,7 @@ from torch import Tensor, nn
 
 from corract.config import InferenceConfig
 from corract.nn.correlation import CorrelationNet
+from corract.nn.threads import intra_op_threads
 from corract.policies.act.model import ACTPolicy, Feats
 from corract.policies.base import PolicyFeatures
 from corract.policies.corract.config import CorrACTConfig
@@ -101,5 +102,10 @@ class CorrACTPolicy(ACTPolicy):
 
     def extra_tokens(self, obs: dict[str, Any], cur: Feats, prev: Feats) -> tuple[Tensor, Tensor]:
         cam = self.features.correlation_camera
-        tokens, pos = self.correlation(cur[cam], prev[cam])  # (B, L*hw, d) each
+        if self.fast_path():
+            # hundreds of tiny ops on B*h*w*L tokens: one thread avoids a barrier per op
+            with intra_op_threads(1):
+                tokens, pos = self.correlation(cur[cam], prev[cam])  # (B, L*hw, d) each
+        else:
+            tokens, pos = self.correlation(cur[cam], prev[cam])
         return tokens, pos + self.cost_type

@@ -11,13 +11,10 @@ p90 per policy, and the control period of the profile (1000 / sim.control_hz ms)
 ACT and corract query the network at every call (temporal aggregation). DP predicts a horizon
 every n_action_steps calls and pops its queue in between: its `median_ms` / `p90_ms` are over all
 calls like the others, and `chunk_ms` (median of the calls that ran the sampler) is also given in
-control periods (`chunk_control_periods`). `--reference` times ACT / corract with their eval-mode
-shortcuts off (`fast_inference = False`: the trained modules, every op at the thread count).
-
-Targets (cpu profile): corract <= 1.3x act and corract <= half the control period (`targets`,
-on wall time). On a shared machine wall time includes waiting for a core; `cpu_median_ms`
-(process CPU time per call, meaningful with `--threads 1`) and `targets_cpu_time` give the
-load-independent figure.
+control periods (`chunk_control_periods`). Targets (cpu profile): corract <= 1.3x act and
+corract <= half the control period (`targets`, on wall time). On a shared machine wall time
+includes waiting for a core; `cpu_median_ms` (process CPU time per call, meaningful with
+`--threads 1`) and `targets_cpu_time` give the load-independent figure.
 """
 
 from __future__ import annotations
@@ -117,11 +114,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument(
-        "--reference",
-        action="store_true",
-        help="disable the eval-mode inference shortcuts (fast_inference = False): the baseline",
-    )
     args = ap.parse_args(argv)
     if args.calls < 50:
         ap.error("--calls must be at least 50")
@@ -139,8 +131,6 @@ def main(argv: list[str] | None = None) -> int:
     for name in track(names, description=f"latency @ {args.profile}"):
         torch.manual_seed(args.seed)
         policy = make_policy(name, params.policy_config(name), features, None, params.inference)
-        if args.reference and hasattr(policy, "fast_inference"):
-            policy.fast_inference = False
         with torch.inference_mode():
             r = time_policy(policy.to(device), stream, args.warmup, args.calls, device)
         ema = getattr(policy, "ema_model", None)  # DP's EMA copy is not extra model size
@@ -167,7 +157,6 @@ def main(argv: list[str] | None = None) -> int:
             "torch_threads": threads,
             "cpu_count": os.cpu_count(),
             "load_avg_at_start": os.getloadavg(),
-            "fast_inference": not args.reference,
             "torch": torch.__version__,
             "python": platform.python_version(),
         },

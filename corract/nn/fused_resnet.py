@@ -24,18 +24,16 @@ from torch import Tensor, nn
 from corract.nn.resnet import BasicBlock, ResNetBackbone
 
 
-def watched_tensors(modules: Sequence[nn.Module]) -> list[Tensor]:
-    """Every parameter and buffer of `modules` (collected once: walking modules costs ~1 ms)."""
-    return [t for m in modules for t in (*m.parameters(), *m.buffers())]
-
-
-def weights_key(tensors: Sequence[Tensor]) -> tuple:
+def weights_key(modules: Sequence[nn.Module]) -> tuple:
     """Identity of the current weights: storage and in-place version of every tensor.
 
-    Optimiser steps and `load_state_dict` bump `_version`; `.to()` changes the storage. (Assigning
-    a new Parameter object to a module is not seen: collect `watched_tensors` again after that.)
+    Optimiser steps and `load_state_dict` bump `_version`; `.to()` changes the storage.
     """
-    return tuple((t.data_ptr(), t._version) for t in tensors)
+    return tuple(
+        (t.data_ptr(), t._version, t.device, t.dtype)
+        for m in modules
+        for t in (*m.parameters(), *m.buffers())
+    )
 
 
 def _fold(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> tuple[Tensor, Tensor]:

@@ -15,7 +15,7 @@ import torch
 from torch import Tensor, nn
 
 from corract.config import InferenceConfig
-from corract.nn.fused_resnet import FusedBackbones, watched_tensors, weights_key
+from corract.nn.fused_resnet import FusedBackbones, weights_key
 from corract.nn.resnet import ResNetBackbone
 from corract.nn.transformer import Decoder, Encoder, sine_1d, sine_2d
 from corract.policies.act.config import ACTConfig
@@ -71,8 +71,7 @@ class ACTPolicy(Policy):
         self.vae_encoder = Encoder(c.n_vae_encoder_layers, *args)
         self.vae_latent_proj = nn.Linear(d, 2 * c.latent_dim)
         self.register_buffer("vae_pos", sine_1d(k + 2, d), persistent=False)  # (k+2, d)
-        # (watched backbone tensors, their weights key, folded nets); built at inference
-        self._folded: tuple[list[Tensor], tuple, dict[str, FusedBackbones]] | None = None
+        self._folded: tuple[tuple, dict[str, FusedBackbones]] | None = None  # (weights key, nets)
 
     def train(self, mode: bool = True) -> ACTPolicy:
         self._folded = None  # rebuilt from the current weights at the next inference call
@@ -86,16 +85,14 @@ class ACTPolicy(Policy):
         """BatchNorm-folded copies of the backbones, rebuilt whenever a weight changes."""
         bbs = list(self.backbones.values())
         # forward hooks on a backbone (model summary, shape checks) must see it run
-        if any(bb._forward_hooks or bb._forward_pre_hooks or bb.training for bb in bbs):
+        hooked = any(bb._forward_hooks or bb._forward_pre_hooks for bb in bbs)
+        if hooked or not FusedBackbones.supports(bbs):
             return None
-        if self._folded is not None and weights_key(self._folded[0]) == self._folded[1]:
-            return self._folded[2]
-        if not FusedBackbones.supports(bbs):  # walks every module: only when (re)building
-            return None
-        tensors = watched_tensors(bbs)
-        nets = {c: FusedBackbones.from_backbones([bb]) for c, bb in self.backbones.items()}
-        self._folded = (tensors, weights_key(tensors), nets)
-        return nets
+        key = weights_key(bbs)
+        if self._folded is None or self._folded[0] != key:
+            nets = {c: FusedBackbones.from_backbones([bb]) for c, bb in self.backbones.items()}
+            self._folded = (key, nets)
+        return self._folded[1]
 
     def camera_features(self, images: dict[str, Tensor]) -> Feats:
         """Raw uint8 images {cam: (B, 3, H, W)} -> backbone features {cam: (B, C, h, w)}."""

@@ -15,7 +15,6 @@ import torch
 from torch import Tensor, nn
 
 from corract.config import InferenceConfig
-from corract.nn.fused_resnet import FusedBackbones, weights_key
 from corract.nn.resnet import ResNetBackbone
 from corract.nn.transformer import Decoder, Encoder, sine_1d, sine_2d
 from corract.policies.act.config import ACTConfig
@@ -28,9 +27,6 @@ Feats = dict[str, Tensor]
 @register_policy("act", ACTConfig)
 class ACTPolicy(Policy):
     name = "act"
-    # eval-mode inference without autograd runs BatchNorm-folded copies of the backbones (same
-    # values within float32 rounding); False runs the trained modules as training does
-    fast_inference: bool = True
 
     def __init__(
         self,
@@ -71,34 +67,6 @@ class ACTPolicy(Policy):
         self.vae_encoder = Encoder(c.n_vae_encoder_layers, *args)
         self.vae_latent_proj = nn.Linear(d, 2 * c.latent_dim)
         self.register_buffer("vae_pos", sine_1d(k + 2, d), persistent=False)  # (k+2, d)
-        self._folded: tuple[tuple, dict[str, FusedBackbones]] | None = None  # (weights key, nets)
-
-    def train(self, mode: bool = True) -> ACTPolicy:
-        self._folded = None  # rebuilt from the current weights at the next inference call
-        return super().train(mode)
-
-    def fast_path(self) -> bool:
-        """True when inference shortcuts apply: eval mode, no autograd, `fast_inference`."""
-        return self.fast_inference and not self.training and not torch.is_grad_enabled()
-
-    def _folded_backbones(self) -> dict[str, FusedBackbones] | None:
-        """BatchNorm-folded copies of the backbones, rebuilt whenever a weight changes."""
-        bbs = list(self.backbones.values())
-        # forward hooks on a backbone (model summary, shape checks) must see it run
-        hooked = any(bb._forward_hooks or bb._forward_pre_hooks for bb in bbs)
-        if hooked or not FusedBackbones.supports(bbs):
-            return None
-        key = weights_key(bbs)
-        if self._folded is None or self._folded[0] != key:
-            nets = {c: FusedBackbones.from_backbones([bb]) for c, bb in self.backbones.items()}
-            self._folded = (key, nets)
-        return self._folded[1]
-
-    def camera_features(self, images: dict[str, Tensor]) -> Feats:
-        """Raw uint8 images {cam: (B, 3, H, W)} -> backbone features {cam: (B, C, h, w)}."""
-        folded = self._folded_backbones() if self.fast_path() else None
-        nets = self.backbones if folded is None else folded
-        return {c: nets[c](self.norm_image(img)) for c, img in images.items()}
 
     # ----- pieces ----------------------------------------------------------------------------
     def encode_latent(
@@ -122,7 +90,10 @@ class ACTPolicy(Policy):
     def backbone_features(self, obs: dict[str, Any]) -> tuple[Feats, Feats]:
         """Current features per camera and previous-frame features (none for ACT)."""
         self.check_images(obs["images"], self.features.cameras, "images")
-        return self.camera_features({c: obs["images"][c] for c in self.features.cameras}), {}
+        cur = {
+            c: self.backbones[c](self.norm_image(obs["images"][c])) for c in self.features.cameras
+        }
+        return cur, {}
 
     def extra_tokens(
         self, obs: dict[str, Any], cur: Feats, prev: Feats

@@ -18,7 +18,6 @@ from torch import Tensor, nn
 
 from corract.config import InferenceConfig
 from corract.nn.correlation import CorrelationNet
-from corract.nn.threads import intra_op_threads
 from corract.policies.act.model import ACTPolicy, Feats
 from corract.policies.base import PolicyFeatures
 from corract.policies.corract.config import CorrACTConfig
@@ -70,6 +69,7 @@ class CorrACTPolicy(ACTPolicy):
         if "prev_images" not in obs:
             raise KeyError(f"prev_images: policy corract needs the previous frame of {cam!r}")
         self.check_images(obs["prev_images"], (cam,), "prev_images")
+        cur = {c: self.backbones[c](self.norm_image(obs["images"][c])) for c in cams if c != cam}
         img, prev_img = obs["images"][cam], obs["prev_images"][cam]
         use_cache = not self.training and not torch.is_grad_enabled()
         hit = (
@@ -78,34 +78,22 @@ class CorrACTPolicy(ACTPolicy):
             and self._cache[0].shape == prev_img.shape
             and torch.equal(self._cache[0], prev_img)
         )
-        if use_cache:
-            # inference: every camera at the observation's batch size (folded backbones when
-            # `fast_path`), F_{t-1} from the cache or one more pass
-            cur = self.camera_features({c: obs["images"][c] for c in cams})
-            f_cur = cur[cam]
-            if hit:
-                self.cache_hits += 1
-                f_prev = self._cache[1]
-            else:
-                self.cache_misses += 1
-                f_prev = self.camera_features({cam: prev_img})[cam]
-            self._cache = (img.clone(), f_cur)
+        if hit:
+            self.cache_hits += 1
+            f_cur = self.backbones[cam](self.norm_image(img))
+            f_prev = self._cache[1]
         else:
-            cur = {
-                c: self.backbones[c](self.norm_image(obs["images"][c])) for c in cams if c != cam
-            }
+            if use_cache:
+                self.cache_misses += 1
             # one pass over both frames: (2B, 3, H, W) -> (2B, C, h, w)
             both = self.backbones[cam](self.norm_image(torch.cat((img, prev_img), dim=0)))
             f_cur, f_prev = both.chunk(2, dim=0)
-            cur[cam] = f_cur
+        if use_cache:
+            self._cache = (img.clone(), f_cur)
+        cur[cam] = f_cur
         return {c: cur[c] for c in cams}, {cam: f_prev}
 
     def extra_tokens(self, obs: dict[str, Any], cur: Feats, prev: Feats) -> tuple[Tensor, Tensor]:
         cam = self.features.correlation_camera
-        if self.fast_path():
-            # hundreds of tiny ops on B*h*w*L tokens: one thread avoids a barrier per op
-            with intra_op_threads(1):
-                tokens, pos = self.correlation(cur[cam], prev[cam])  # (B, L*hw, d) each
-        else:
-            tokens, pos = self.correlation(cur[cam], prev[cam])
+        tokens, pos = self.correlation(cur[cam], prev[cam])  # (B, L*hw, d) each
         return tokens, pos + self.cost_type

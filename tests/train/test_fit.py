@@ -115,13 +115,8 @@ def test_cli_run_is_tracked_and_reproduces_the_seeded_fit(
     assert got["final/samples_per_s"] > 0
     artifacts = {a.path for a in client.list_artifacts(run.info.run_id)}
     assert {"act.ckpt", "act.json"} <= artifacts
-    assert (
-        torch.load(
-            client.download_artifacts(run.info.run_id, "act.ckpt", str(tmp_path / "dl")),
-            weights_only=True,
-        )["policy"]
-        == "act"
-    )
+    ckpt = client.download_artifacts(run.info.run_id, "act.ckpt", str(tmp_path / "dl"))
+    assert torch.load(ckpt, weights_only=True)["policy"] == "act"
 
 
 def test_unknown_policy_is_a_clear_error(pairs_path, smoke_params):

@@ -16,6 +16,8 @@ from typing import Literal
 import torch
 from torch import Tensor, nn
 
+from corract.torchio import load_weights_only
+
 Norm = Literal["batch", "group"]
 STAGE_CHANNELS = (64, 128, 256, 512)
 
@@ -136,14 +138,7 @@ def load_torchvision_weights(model: nn.Module, path: str | os.PathLike) -> None:
     skipped; with GroupNorm only the affine weight/bias of each norm layer are taken.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: backbone weights file not found")
-    try:
-        sd = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # pickle / zip errors have many types
-        raise ValueError(
-            f"{path}: not a torch state_dict file readable with weights_only ({err})"
-        ) from None
+    sd = load_weights_only(path, "backbone weights file")
     if isinstance(sd, dict) and "state_dict" in sd and isinstance(sd["state_dict"], dict):
         sd = sd["state_dict"]
     if not isinstance(sd, dict) or not all(isinstance(v, Tensor) for v in sd.values()):

@@ -12,6 +12,7 @@ import torch
 from corract.config import InferenceConfig
 from corract.policies.base import Policy, PolicyFeatures, make_policy
 from corract.schema import ConfigError, build
+from corract.torchio import load_weights_only
 
 FORMAT_VERSION = 1
 
@@ -77,13 +78,7 @@ def policy_from_payload(payload: Any, where: str, map_location: Any = "cpu") -> 
 
 def load_policy(path: str | os.PathLike, map_location: Any = "cpu") -> Policy:
     """Load a file written by `save_policy` (weights_only, so no code runs from the file)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: policy file not found")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # zip / unpickling errors have many types
-        raise ValueError(f"{path}: cannot read as a torch file with weights_only ({err})") from None
+    payload = load_weights_only(path, "policy file")
     policy = policy_from_payload(payload, str(path), map_location)
     policy.eval()
     return policy

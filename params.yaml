@@ -130,10 +130,12 @@ profiles:
     train: {epochs: 3}
     policy:
       # 96x128 images; the full ResNet-18 (32x down, as the paper): 3x4x512 features per camera,
-      # 36 visual tokens, 24 cost tokens (cost CNN 3x4 -> 2x3), d_model 256. Latency against the
-      # 100 ms control period: bench/latency.py --profile cpu.
+      # 36 visual tokens, 24 cost tokens (cost CNN 3x4 -> 2x3). At batch 1 on 2 cores the time
+      # goes to streaming weights, so this profile is sized for the 100 ms control period
+      # (bench/latency.py --profile cpu): one ResNet-18 shared by the three cameras (as ACT's
+      # code), d_model 128. The layer counts stay the paper's (4 / 7 / 4, 3 spatial blocks).
       act: &act_cpu
-        {d_model: 256, dim_feedforward: 1024, n_heads: 8, backbone_layers: 4}
+        {d_model: 128, dim_feedforward: 512, n_heads: 4, backbone_layers: 4, shared_backbone: true}
       corract: {<<: *act_cpu}
       dp: {down_dims: [128, 256, 512], n_keypoints: 32, backbone_layers: 4}
   paper:

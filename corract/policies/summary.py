@@ -67,8 +67,12 @@ def summarize(policy: Policy, seed: int = 0) -> dict[str, Any]:
     # DP samples with its EMA copy: hook the networks that actually run
     dp_net = getattr(policy, "ema_model", None) or getattr(policy, "model", None)
     backbones = policy.backbones if dp_net is None else dp_net.backbones
-    for cam, bb in backbones.items():
-        handles.append(bb.register_forward_hook(record(f"features.{cam}", False)))
+    backbone_for = getattr(policy, "backbone_for", None) or backbones.__getitem__
+    for key, bb in backbones.items():  # key: a camera, or "shared" (one ResNet for all)
+        handles.append(bb.register_forward_hook(record(f"features.{key}", False)))
+    feature_key = {
+        c: next(k for k, b in backbones.items() if b is backbone_for(c)) for c in f.cameras
+    }
     encoder = getattr(policy, "encoder", None)
     if encoder is not None:
         handles.append(encoder.register_forward_hook(record("encoder_input", True)))
@@ -87,7 +91,7 @@ def summarize(policy: Policy, seed: int = 0) -> dict[str, Any]:
         "params_backbones": sum(_count(b) for b in backbones.values()),
         "image": [3, f.image_height, f.image_width],
         "cameras": list(f.cameras),
-        "features": {c: seen[f"features.{c}"] for c in f.cameras},
+        "features": {c: seen[f"features.{feature_key[c]}"] for c in f.cameras},
         "action_chunk": list(chunk.shape[1:]),
         "encoder_tokens": seen["encoder_input"][0] if "encoder_input" in seen else None,
         "cost_tokens": None,

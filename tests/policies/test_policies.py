@@ -77,7 +77,7 @@ def test_paper_profile_forward_shapes(features_for, make_batch) -> None:
         return record
 
     policy.encoder.register_forward_hook(hook("enc", True))
-    policy.backbones[f.correlation_camera].register_forward_hook(hook("feat", False))
+    policy.backbone_for(f.correlation_camera).register_forward_hook(hook("feat", False))
     obs = make_batch(f, 1, prev_cameras=policy.prev_cameras)
     chunk = policy.predict_action_chunk(obs)
     assert chunk.shape == (1, f.chunk_size, 7)
@@ -180,10 +180,11 @@ def test_bad_policy_files_are_clear_errors(tmp_path, smoke_features) -> None:
         load_policy(tmp_path / "absent.ckpt")
 
 
-def test_corract_caches_previous_features(smoke_features, make_batch) -> None:
+@pytest.mark.parametrize("shared", [False, True])
+def test_corract_caches_previous_features(shared: bool, smoke_features, make_batch) -> None:
     torch.manual_seed(0)
     f = smoke_features
-    policy = _policy("corract", "smoke", f).eval()
+    policy = _policy("corract", "smoke", f, shared_backbone=shared).eval()
     cam = f.correlation_camera
     frames = [make_batch(f, 1, seed=s)["images"] for s in range(3)]
     qpos = torch.zeros(1, 7)
@@ -195,6 +196,34 @@ def test_corract_caches_previous_features(smoke_features, make_batch) -> None:
     fresh = policy.predict_action_chunk(obs(2))
     assert policy.cache_misses == 2
     torch.testing.assert_close(cached, fresh, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["act", "corract"])
+def test_shared_backbone_is_one_resnet_run_once(name: str, smoke_features, make_batch) -> None:
+    """shared_backbone: one ResNet for all cameras, one batched pass, the same features."""
+    torch.manual_seed(0)
+    f = smoke_features
+    own = _policy(name, "smoke", f)
+    policy = _policy(name, "smoke", f, shared_backbone=True).eval()
+    bb = policy.backbone_for(f.cameras[0])
+    assert list(policy.backbones) == ["shared"]
+    assert all(policy.backbone_for(c) is bb for c in f.cameras)
+    n_bb = sum(p.numel() for p in bb.parameters())
+    count = lambda m: sum(p.numel() for p in m.parameters())
+    assert count(own) - count(policy) == (len(f.cameras) - 1) * n_bb
+    calls = []
+    bb.register_forward_hook(lambda m, args, out: calls.append(args[0].shape[0]))
+    obs = make_batch(f, 2, prev_cameras=policy.prev_cameras)
+    with torch.no_grad():
+        cur, prev = policy.backbone_features(obs)
+        # one pass over 2 frames per camera (+ the previous frame of corract's camera)
+        assert calls == [2 * len(f.cameras) + 2 * len(policy.prev_cameras)]
+        for c in f.cameras:  # eval-mode BatchNorm: batching the cameras changes nothing
+            alone = bb(policy.norm_image(obs["images"][c]))
+            torch.testing.assert_close(cur[c], alone, rtol=1e-5, atol=1e-5)
+        for c in policy.prev_cameras:
+            alone = bb(policy.norm_image(obs["prev_images"][c]))
+            torch.testing.assert_close(prev[c], alone, rtol=1e-5, atol=1e-5)
 
 
 def test_make_policy_errors(smoke_features) -> None:

@@ -32,6 +32,10 @@ class ACTConfig:
     # here: nothing can be downloaded) the statistics must be learned, so plain BatchNorm.
     backbone_norm: Literal["batch", "group"] = "batch"
     backbone_weights: str | None = None  # a torchvision resnet18 state_dict saved with torch.save
+    # False: one ResNet-18 per camera (the paper: "independent ... backbones"). True: one ResNet-18
+    # for every camera, as ACT's code runs backbones[0]; all frames then go through it as one
+    # batch (the cpu profile: a third of the backbone weights, and faster at batch 1).
+    shared_backbone: bool = False
 
     def __post_init__(self) -> None:
         if self.d_model < 1 or self.dim_feedforward < 1:

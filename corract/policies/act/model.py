@@ -2,8 +2,9 @@
 
 Follows the ACT paper / tonyzhaozh/act detr_vae.py with two deliberate differences:
 - the head reads the LAST of the decoder layers (ACT's code reads the first, issues #10/#52);
-- one ResNet-18 per camera (the paper; ACT's code shares backbones[0]), and a learned camera
-  embedding is added to the 2D sine positions so the encoder can tell the cameras apart.
+- one ResNet-18 per camera (the paper; ACT's code shares backbones[0]; `shared_backbone: true`
+  does so too), and a learned camera embedding is added to the 2D sine positions so the encoder
+  can tell the cameras apart.
 Loss: L1 over the non-padded chunk entries + kl_weight * KL(q(z|a, qpos) || N(0, I)).
 """
 
@@ -40,11 +41,11 @@ class ACTPolicy(Policy):
         d, k = c.d_model, f.chunk_size
         self.backbones = nn.ModuleDict(
             {
-                cam: ResNetBackbone(c.backbone_layers, c.backbone_norm, c.backbone_weights)
-                for cam in f.cameras
+                key: ResNetBackbone(c.backbone_layers, c.backbone_norm, c.backbone_weights)
+                for key in (("shared",) if c.shared_backbone else f.cameras)
             }
         )
-        bb = self.backbones[f.cameras[0]]
+        bb = self.backbone_for(f.cameras[0])
         self.feat_hw = bb.output_hw(f.image_height, f.image_width)
         self.input_proj = nn.Conv2d(bb.num_channels, d, 1)
         self.cam_embed = nn.Parameter(torch.randn(len(f.cameras), d) * 0.02)
@@ -87,13 +88,32 @@ class ACTPolicy(Policy):
         mu, logvar = self.vae_latent_proj(out[:, 0]).chunk(2, dim=-1)
         return mu, logvar
 
+    def backbone_for(self, cam: str) -> ResNetBackbone:
+        return self.backbones["shared" if self.config.shared_backbone else cam]
+
+    def run_backbones(self, jobs: list[tuple[str, Tensor]]) -> list[Tensor]:
+        """[(camera, uint8 images (B_i, 3, H, W))] -> their features [(B_i, C, h, w)], in order.
+
+        Frames that go through the same ResNet run as one batch: every frame when the backbone
+        is shared, else each camera's frames (corract: current and previous of one camera).
+        """
+        groups: dict[int, list[int]] = {}
+        for i, (cam, _) in enumerate(jobs):
+            groups.setdefault(id(self.backbone_for(cam)), []).append(i)
+        out: list[Tensor | None] = [None] * len(jobs)
+        for idx in groups.values():
+            x = torch.cat([jobs[i][1] for i in idx], dim=0)  # (sum B_i, 3, H, W)
+            feats = self.backbone_for(jobs[idx[0]][0])(self.norm_image(x))  # (sum B_i, C, h, w)
+            for i, f in zip(idx, feats.split([jobs[i][1].shape[0] for i in idx]), strict=True):
+                out[i] = f
+        return out  # type: ignore[return-value]
+
     def backbone_features(self, obs: dict[str, Any]) -> tuple[Feats, Feats]:
         """Current features per camera and previous-frame features (none for ACT)."""
-        self.check_images(obs["images"], self.features.cameras, "images")
-        cur = {
-            c: self.backbones[c](self.norm_image(obs["images"][c])) for c in self.features.cameras
-        }
-        return cur, {}
+        cams = self.features.cameras
+        self.check_images(obs["images"], cams, "images")
+        feats = self.run_backbones([(c, obs["images"][c]) for c in cams])
+        return dict(zip(cams, feats, strict=True)), {}
 
     def extra_tokens(
         self, obs: dict[str, Any], cur: Feats, prev: Feats

@@ -69,7 +69,6 @@ class CorrACTPolicy(ACTPolicy):
         if "prev_images" not in obs:
             raise KeyError(f"prev_images: policy corract needs the previous frame of {cam!r}")
         self.check_images(obs["prev_images"], (cam,), "prev_images")
-        cur = {c: self.backbones[c](self.norm_image(obs["images"][c])) for c in cams if c != cam}
         img, prev_img = obs["images"][cam], obs["prev_images"][cam]
         use_cache = not self.training and not torch.is_grad_enabled()
         hit = (
@@ -78,20 +77,18 @@ class CorrACTPolicy(ACTPolicy):
             and self._cache[0].shape == prev_img.shape
             and torch.equal(self._cache[0], prev_img)
         )
-        if hit:
-            self.cache_hits += 1
-            f_cur = self.backbones[cam](self.norm_image(img))
-            f_prev = self._cache[1]
-        else:
-            if use_cache:
-                self.cache_misses += 1
-            # one pass over both frames: (2B, 3, H, W) -> (2B, C, h, w)
-            both = self.backbones[cam](self.norm_image(torch.cat((img, prev_img), dim=0)))
-            f_cur, f_prev = both.chunk(2, dim=0)
+        jobs = [(c, obs["images"][c]) for c in cams]
+        if not hit:  # F_{t-1} from the same pass: (2B, 3, H, W) through the camera's ResNet
+            jobs.append((cam, prev_img))
         if use_cache:
-            self._cache = (img.clone(), f_cur)
-        cur[cam] = f_cur
-        return {c: cur[c] for c in cams}, {cam: f_prev}
+            self.cache_hits += int(hit)
+            self.cache_misses += int(not hit)
+        feats = self.run_backbones(jobs)
+        cur = dict(zip(cams, feats[: len(cams)], strict=True))
+        f_prev = self._cache[1] if hit else feats[-1]
+        if use_cache:
+            self._cache = (img.clone(), cur[cam])
+        return cur, {cam: f_prev}
 
     def extra_tokens(self, obs: dict[str, Any], cur: Feats, prev: Feats) -> tuple[Tensor, Tensor]:
         cam = self.features.correlation_camera

@@ -5,8 +5,12 @@
 Each policy is built at the profile's sizes (random weights: latency does not depend on them),
 put in eval mode and fed a stream of observations in which the previous frame of step t is the
 current frame of step t - 1, as a rollout gives it (so corract's F_{t-1} cache works as deployed).
-After `--warmup` calls, `--calls` (>= 50) calls are timed one by one; the JSON holds the median and
-p90 per policy, and the control period of the profile (1000 / sim.control_hz ms).
+The policies are timed interleaved: `--rounds` rounds, in each of which every policy makes
+`--calls / --rounds` timed calls (after `--warmup` untimed calls in the first round, 3 later), so
+slow spells of a shared machine hit every policy alike. The JSON holds the median and p90 per
+policy over all its timed calls (>= 50), the per-round medians, and the control period of the
+profile (1000 / sim.control_hz ms); `targets.corract_over_act_paired` is the median over rounds of
+corract's round median over act's.
 
 ACT and corract query the network at every call (temporal aggregation). DP predicts a horizon
 every n_action_steps calls and pops its queue in between: its `median_ms` / `p90_ms` are over all
@@ -60,48 +64,84 @@ def frame_stream(features, n_frames: int, seed: int):
     return obs
 
 
-def time_policy(policy, stream, warmup: int, calls: int, device: torch.device) -> dict:
-    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
-    policy.eval().reset()
-    cams = policy.prev_cameras
-    move = lambda o: {
-        k: (
-            {c: v.to(device) for c, v in o[k].items()}
-            if isinstance(o[k], dict)
-            else o[k].to(device)
-        )
-        for k in o
-    }
-    times, cpu_times, model_calls = [], [], []
-    queue_len = lambda: len(policy._queue)
-    for t in range(warmup + calls):
-        obs = move(stream(t, cams))
-        ran_model = queue_len() == 0  # DP's sampler runs only when its queue is empty
-        sync()
-        t0, c0 = time.perf_counter(), time.process_time()
-        policy.select_action(obs)
-        sync()
-        dt = (time.perf_counter() - t0) * 1000.0
-        if t >= warmup:
-            times.append(dt)
-            cpu_times.append((time.process_time() - c0) * 1000.0)
-            if ran_model:
-                model_calls.append(dt)
-    out = {
-        "median_ms": statistics.median(times),
-        "p90_ms": _pct(times, 0.9),
-        "mean_ms": statistics.fmean(times),
-        # CPU time of this process per call: with --threads 1 it is the compute time the call
-        # needs on a free core, whatever else the shared machine runs (wall time is not)
-        "cpu_median_ms": statistics.median(cpu_times),
-        "cpu_p90_ms": _pct(cpu_times, 0.9),
-        "calls": calls,
-        "model_calls": len(model_calls),
-        "chunk_ms": statistics.median(model_calls) if model_calls else None,
-    }
-    if hasattr(policy, "cache_hits"):
-        out["cache_hits"], out["cache_misses"] = policy.cache_hits, policy.cache_misses
-    return out
+class PolicyTimer:
+    """Times one policy's `select_action` calls; its stream position persists across rounds."""
+
+    def __init__(self, policy, stream, device: torch.device) -> None:
+        self.policy, self.stream, self.device = policy.eval(), stream, device
+        self.sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
+        self.t = 0  # the stream's step: round r + 1 continues where round r stopped
+        self.times: list[float] = []
+        self.cpu_times: list[float] = []
+        self.model_calls: list[float] = []
+        self.round_medians: list[float] = []
+        policy.reset()
+
+    def _obs(self) -> dict:
+        o = self.stream(self.t, self.policy.prev_cameras)
+        move = lambda v: v.to(self.device)
+        return {
+            k: ({c: move(x) for c, x in v.items()} if isinstance(v, dict) else move(v))
+            for k, v in o.items()
+        }
+
+    def run(self, warmup: int, calls: int) -> None:
+        round_times = []
+        for i in range(warmup + calls):
+            obs = self._obs()
+            self.t += 1
+            ran_model = len(self.policy._queue) == 0  # DP's sampler runs only on an empty queue
+            self.sync()
+            t0, c0 = time.perf_counter(), time.process_time()
+            self.policy.select_action(obs)
+            self.sync()
+            dt = (time.perf_counter() - t0) * 1000.0
+            if i >= warmup:
+                round_times.append(dt)
+                self.cpu_times.append((time.process_time() - c0) * 1000.0)
+                if ran_model:
+                    self.model_calls.append(dt)
+        self.times += round_times
+        self.round_medians.append(statistics.median(round_times))
+
+    def result(self) -> dict:
+        out = {
+            "median_ms": statistics.median(self.times),
+            "p90_ms": _pct(self.times, 0.9),
+            "mean_ms": statistics.fmean(self.times),
+            # CPU time of this process per call: with --threads 1 it is the compute time the
+            # call needs on a free core, whatever else the shared machine runs (wall time is not)
+            "cpu_median_ms": statistics.median(self.cpu_times),
+            "cpu_p90_ms": _pct(self.cpu_times, 0.9),
+            "calls": len(self.times),
+            "round_medians_ms": self.round_medians,
+            "model_calls": len(self.model_calls),
+            "chunk_ms": statistics.median(self.model_calls) if self.model_calls else None,
+        }
+        if hasattr(self.policy, "cache_hits"):
+            out["cache_hits"] = self.policy.cache_hits
+            out["cache_misses"] = self.policy.cache_misses
+        return out
+
+
+def time_policies(
+    policies: dict, stream, warmup: int, calls: int, rounds: int, device: torch.device
+) -> dict[str, dict]:
+    """Interleaved timing: in each of `rounds` rounds every policy makes calls / rounds calls.
+
+    A shared machine's slow spells then fall on every policy alike, and the per-round medians
+    give a paired ratio. Each round starts with a few untimed calls (the other policies' weights
+    have just gone through the caches); the first round with `warmup`.
+    """
+    timers = {n: PolicyTimer(p, stream, device) for n, p in policies.items()}
+    per_round = -(-calls // rounds)  # ceil: at least `calls` timed calls in all
+    for r in range(rounds):
+        for timer in timers.values():
+            timer.run(warmup if r == 0 else min(3, warmup), per_round)
+        # progress without a refresh thread (it would compete for the two cores being timed)
+        done = "  ".join(f"{n} {t.round_medians[-1]:.1f} ms" for n, t in timers.items())
+        print(f"round {r + 1}/{rounds}: {done}", flush=True)
+    return {n: t.result() for n, t in timers.items()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -110,7 +150,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--policies", default="act,corract,dp")
     ap.add_argument("--calls", type=int, default=50, help="timed calls per policy (>= 50)")
-    ap.add_argument("--warmup", type=int, default=10)
+    ap.add_argument("--warmup", type=int, default=10, help="untimed calls before the first round")
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved rounds (see time_policies)")
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: all cores)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seed", type=int, default=0)
@@ -124,15 +165,18 @@ def main(argv: list[str] | None = None) -> int:
     features = features_from_params(params)
     stream = frame_stream(features, 4, args.seed)
     period = 1000.0 / params.sim.control_hz
-    from rich.progress import track
-
-    results = {}
     names = [n.strip() for n in args.policies.split(",") if n.strip()]
-    for name in track(names, description=f"latency @ {args.profile}"):
+    policies = {}
+    for name in names:
         torch.manual_seed(args.seed)
-        policy = make_policy(name, params.policy_config(name), features, None, params.inference)
-        with torch.inference_mode():
-            r = time_policy(policy.to(device), stream, args.warmup, args.calls, device)
+        policies[name] = make_policy(
+            name, params.policy_config(name), features, None, params.inference
+        ).to(device)
+    print(f"latency @ {args.profile}: {args.rounds} interleaved rounds of {names}", flush=True)
+    with torch.inference_mode():
+        results = time_policies(policies, stream, args.warmup, args.calls, args.rounds, device)
+    for name, r in results.items():
+        policy = policies[name]
         ema = getattr(policy, "ema_model", None)  # DP's EMA copy is not extra model size
         r["params"] = sum(p.numel() for p in policy.parameters()) - (
             0 if ema is None else sum(p.numel() for p in ema.parameters())
@@ -140,13 +184,11 @@ def main(argv: list[str] | None = None) -> int:
         r["median_control_periods"] = r["median_ms"] / period
         if r["chunk_ms"] is not None:
             r["chunk_control_periods"] = r["chunk_ms"] / period
-        results[name] = r
         print(
             f"{name:8s} median {r['median_ms']:8.2f} ms  p90 {r['p90_ms']:8.2f} ms  "
             f"(cpu time: median {r['cpu_median_ms']:8.2f} ms  p90 {r['cpu_p90_ms']:8.2f} ms)",
             flush=True,
         )
-        del policy
     out = {
         "profile": args.profile,
         "control_period_ms": period,
@@ -163,8 +205,17 @@ def main(argv: list[str] | None = None) -> int:
     }
     if "act" in results and "corract" in results:
         ratio = results["corract"]["median_ms"] / results["act"]["median_ms"]
+        paired = statistics.median(
+            c / a
+            for c, a in zip(
+                results["corract"]["round_medians_ms"],
+                results["act"]["round_medians_ms"],
+                strict=True,
+            )
+        )
         out["targets"] = {
             "corract_over_act": ratio,
+            "corract_over_act_paired": paired,  # median over rounds of the per-round ratios
             "corract_over_act_max": 1.3,
             "corract_over_half_period": results["corract"]["median_ms"] / (period / 2),
             "met": ratio <= 1.3 and results["corract"]["median_ms"] <= period / 2,

@@ -62,6 +62,8 @@ def test_latency_bench_writes_its_json(tmp_path: Path) -> None:
             "act,corract",
             "--warmup",
             "2",
+            "--rounds",
+            "2",
             "--threads",
             "1",
             "--out",
@@ -77,5 +79,8 @@ def test_latency_bench_writes_its_json(tmp_path: Path) -> None:
     for name in ("act", "corract"):
         r = data["policies"][name]
         assert r["calls"] == 50 and 0 < r["median_ms"] <= r["p90_ms"]
-    assert data["policies"]["corract"]["cache_hits"] >= 50  # F_{t-1} reused in the loop
-    assert "corract_over_act" in data["targets"]
+        assert len(r["round_medians_ms"]) == 2  # interleaved: 25 calls per round each
+    corr = data["policies"]["corract"]
+    # F_{t-1} reused in the loop, across the rounds too: only the very first call misses
+    assert (corr["cache_misses"], corr["cache_hits"]) == (1, 50 + 2 + 2 - 1)
+    assert {"corract_over_act", "corract_over_act_paired"} <= set(data["targets"])

@@ -27,6 +27,7 @@ import contextlib
 import dataclasses
 import json
 import os
+import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -35,7 +36,7 @@ from typing import Any
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import Callback
+from lightning.pytorch.callbacks import Callback, TQDMProgressBar
 from torch import nn
 
 from corract.config import REPO_ROOT, Params, TrainConfig
@@ -247,6 +248,10 @@ def torch_flags_restored() -> Iterator[None]:
 def make_trainer(
     cfg: TrainConfig, loggers: list | None, callbacks: list[Callback], progress: bool
 ) -> L.Trainer:
+    if progress and not sys.stdout.isatty():
+        # Lightning's default (rich) bar draws only when the epoch ends if stdout is a file or a
+        # pipe (a DVC stage, nohup): a tqdm bar refreshed every 20 batches shows progress there.
+        callbacks = [*callbacks, TQDMProgressBar(refresh_rate=20)]
     return L.Trainer(
         max_epochs=cfg.epochs,
         max_steps=cfg.max_steps,

@@ -9,10 +9,12 @@ in test_fit.py.
 from __future__ import annotations
 
 import re
+import sys
 
 import lightning as L
 import pytest
 import torch
+from lightning.pytorch.callbacks import TQDMProgressBar
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
@@ -139,6 +141,19 @@ def test_gradient_clipping_uses_grad_clip() -> None:
     make_trainer(cfg, None, [], progress=False).fit(module, datamodule=_Data())
     assert len(module.norms) == 2
     assert all(n <= 1e-3 * (1 + 1e-4) for n in module.norms)
+
+
+def test_progress_bar_draws_in_a_log_file(monkeypatch: pytest.MonkeyPatch) -> None:
+    """stdout a file or pipe (a DVC stage): a tqdm bar that writes as it goes; a tty: default."""
+    cfg = TrainConfig(epochs=1)
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: False)
+    bar = make_trainer(cfg, None, [], progress=True).progress_bar_callback
+    assert type(bar) is TQDMProgressBar and bar.refresh_rate == 20
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True)
+    assert type(make_trainer(cfg, None, [], progress=True).progress_bar_callback) is not (
+        TQDMProgressBar
+    )
+    assert make_trainer(cfg, None, [], progress=False).progress_bar_callback is None
 
 
 def test_summary_line_format() -> None:

@@ -124,9 +124,9 @@ profiles:
   cpu:
     sim: {}
     data: {}
-    # Training here runs at about 18 (act), 12 (corract) and 10 (dp) samples/s on 2 cores
-    # (bench/train_throughput.py): 3 epochs over the 50 demonstrations (7,022 training frames)
-    # take about 20, 30 and 40 minutes; 20 epochs would take about 10 hours.
+    # Training here runs at about 16 (act), 11 (corract) and 8 (dp) samples/s on 2 cores
+    # (models/<policy>.json of `dvc repro`): 3 epochs over the 50 demonstrations (7,022 training
+    # frames) take about 23, 33 and 46 minutes; 20 epochs would take about 11 hours.
     train: {epochs: 3}
     policy:
       # 96x128 images; the full ResNet-18 (32x down, as the paper): 3x4x512 features per camera,

@@ -124,9 +124,8 @@ profiles:
   cpu:
     sim: {}
     data: {}
-    # Training here runs at about 16 (act), 11 (corract) and 8 (dp) samples/s on 2 cores
-    # (models/<policy>.json of `dvc repro`): 3 epochs over the 50 demonstrations (7,022 training
-    # frames) take about 23, 33 and 46 minutes; 20 epochs would take about 11 hours.
+    # 3 epochs: what 2 cores train in under 2 hours for the three policies (measured times and
+    # samples/s: README, Profiles; per run in models/<policy>.json).
     train: {epochs: 3}
     policy:
       # 96x128 images; the full ResNet-18 (32x down, as the paper): 3x4x512 features per camera,

@@ -27,14 +27,15 @@ Simplifications, and why:
   costs about 30 us.
 - Masses and inertias are solid boxes (see `assets/make_urdf.py`).
 
-Grasp: `grasped` means both fingers touch the same grip fin with at least `GRASP_MIN_FORCE` each
-while the gripper is commanded closed past its measured opening (it squeezes). With
-`SimConfig.grasp_constraint` (default on), a fixed constraint, force-limited to what the two pads'
-friction could hold, forms between gripper and fin only at that moment and dissolves as soon as
-the gripper is commanded open (tests/sim/test_platform.py checks both rules). Why: a pure
-friction grasp on the compliant stage jitters at 2-3 mm/s along the closing direction in PyBullet,
-so the target would never read as at rest (1 mm/s); with the constraint a held target settles
-below 0.01 mm/s.
+Grasp: `grasped` follows the rule of `sim.grasp` (each pad on a side face of the same fin, the
+normals opposed, the fin between the pads, the opening blocked at the fin's width, a minimum
+squeeze per pad). With `SimConfig.grasp_constraint` (default on), a fixed constraint, force-limited
+to what the two pads' friction could hold, forms between gripper and fin only when the rule holds,
+and dissolves as soon as the gripper is commanded open or the rule has failed for more than
+`GraspRule.release_ticks` physics ticks (tests/sim/test_grasp.py). Why the weld: a pure friction
+grasp on the compliant stage jitters at 2-3 mm/s along the closing direction in PyBullet, so the
+target would never read as at rest (1 mm/s); with the constraint a held target settles below
+0.01 mm/s.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ from pybullet_utils import bullet_client
 
 from sim.assets.make_urdf import FIN_SIZE, FINGER_FORCE, FINGER_VELOCITY, JOINT_FORCE, TCP_OFFSET
 from sim.config import SimConfig
+from sim.grasp import FinFrame, GraspCheck, GraspRule, PadContact, check_grasp
 from sim.piper import GRIPPER_STROKE, JOINT_LOWER, JOINT_UPPER, JOINT_VELOCITY
 
 ASSETS = Path(__file__).resolve().parent / "assets"
@@ -60,7 +62,6 @@ TOOL_FROM_FLANGE = np.eye(4)
 TOOL_FROM_FLANGE[2, 3] = TCP_OFFSET
 # Grasp point height below the top of a fin: the pads' centre, 10 mm above the fingertips.
 GRASP_DEPTH = 0.02
-GRASP_MIN_FORCE = 0.5  # N per finger
 FINGER_FRICTION = 2.0
 STAGE_FORCES = (2000.0, 2000.0)  # N, the stage's velocity loop is stiff
 # Force resolution of the mount's F/T sensor (N): smaller readings are solver noise, not contact
@@ -147,6 +148,10 @@ class Platform:
                 frictionAnchor=1,
             )
         self.constraint_id: int | None = None
+        self.grasp_rule = GraspRule()
+        self._grasp_failed_ticks = 0
+        self._last_ticks = 0  # physics ticks of the last step_physics (for the weld's release)
+        self.last_grasp_check: GraspCheck | None = None
         # Holds the stage still (compliance off): for calibration and tests, never in episodes.
         self.stage_locked = False
         self.stage_velocity = np.zeros(2)
@@ -202,6 +207,7 @@ class Platform:
         bc = self.bc
         bc.restoreState(self._state_id)
         self.release_grasp()
+        self.last_grasp_check = None
         self.stage_locked = False
         arm_q = np.clip(np.asarray(arm_q, float), JOINT_LOWER, JOINT_UPPER)
         for j, q in zip(self.joint_ids, arm_q, strict=True):
@@ -271,6 +277,7 @@ class Platform:
         fcx = fcy = 0.0
         sent = None
         self._ticked = self._ticked or ticks > 0
+        self._last_ticks = ticks
         for _ in range(ticks):
             if sent != (vx, vy):  # the motor keeps its target; re-send only a changed velocity
                 motors(
@@ -378,31 +385,75 @@ class Platform:
         return np.array(ls[4]), np.array(ls[5])
 
     # ---------------------------------------------------------------- grasp
-    def finger_contacts(self) -> tuple[set[int], set[int]]:
-        """Feature links touched by the left / right finger with at least GRASP_MIN_FORCE."""
+    def pad_contacts(self) -> tuple[list[PadContact], list[PadContact]]:
+        """Contacts of the left / right finger pad with the grip fins (last physics tick)."""
         out = []
         for f in ("finger_left", "finger_right"):
             pts = self.bc.getContactPoints(self.arm_id, self.target_id, self.arm_links[f])
-            touched = {c[4] for c in pts if c[4] in self.feature_ids and c[9] >= GRASP_MIN_FORCE}
-            out.append(touched)
+            # c[4]: the fin's link, c[7]: normal on the fin pointing to the pad, c[9]: force
+            out.append(
+                [
+                    PadContact(c[4], np.asarray(c[7], float), float(c[9]))
+                    for c in pts
+                    if c[4] in self.feature_ids
+                ]
+            )
         return out[0], out[1]
+
+    def fin_frames(self) -> dict[int, FinFrame]:
+        """Rotation and centre of every grip fin, by link index."""
+        out = {}
+        for link in self.feature_ids:
+            pos, quat = self.link_pose(self.target_id, link)  # fin frame: centre of its base
+            R = np.array(p.getMatrixFromQuaternion(quat.tolist())).reshape(3, 3)
+            out[link] = FinFrame(R, pos + R[:, 2] * FIN_SIZE[2] / 2)
+        return out
+
+    def grasp_check(self) -> GraspCheck:
+        """The grasp rule (`sim.grasp`) on the current contacts, opening and command."""
+        left, right = self.pad_contacts()
+        pos, quat = self.link_pose(self.arm_id, self.arm_links["gripper_base"])
+        R = np.array(p.getMatrixFromQuaternion(quat.tolist())).reshape(3, 3)
+        fingers = [s[0] for s in self.bc.getJointStates(self.arm_id, self.finger_ids)]
+        return check_grasp(
+            left,
+            right,
+            self.fin_frames(),
+            R[:, 1],  # the left finger opens along the gripper's +y (assets/make_urdf.py)
+            pos,
+            (float(fingers[0]), float(fingers[1])),
+            self.gripper_target,
+            self.grasp_rule,
+        )
 
     def squeezing(self) -> bool:
         """The gripper is commanded closed past its measured opening (it presses on something)."""
         opening = self.joint_state()[0][6]
-        return self.gripper_target < opening - 1e-3
+        return self.gripper_target < opening - self.grasp_rule.squeeze_margin
 
     def update_grasp(self) -> bool:
-        """Decide `grasped`, forming / dissolving the stabilising constraint; call once per step."""
-        left, right = self.finger_contacts()
-        common = left & right
-        squeeze = self.squeezing()
-        if self.constraint_id is not None and not squeeze:
-            self.release_grasp()
-        two_finger = bool(common) and squeeze
-        if two_finger and self.constraint_id is None and self.config.grasp_constraint:
-            self._form_constraint(min(common))
-        return two_finger or (self.constraint_id is not None and squeeze)
+        """Decide `grasped` after a control step, forming / dissolving the stabilising weld.
+
+        Without a weld, `grasped` is the rule (`grasp_check`) now. The weld (if
+        `SimConfig.grasp_constraint`) forms only when the rule holds; it dissolves at once when
+        the command opens, and when the rule has failed for more than `GraspRule.release_ticks`
+        physics ticks in a row (a pad lost contact, the fin slipped out). While it holds, the
+        target is grasped.
+        """
+        check = self.grasp_check()
+        self.last_grasp_check = check
+        if self.constraint_id is not None:
+            if not self.squeezing():
+                self.release_grasp()
+            elif check.ok:
+                self._grasp_failed_ticks = 0
+            else:
+                self._grasp_failed_ticks += self._last_ticks
+                if self._grasp_failed_ticks > self.grasp_rule.release_ticks:
+                    self.release_grasp()
+        elif check.ok and self.config.grasp_constraint:
+            self._form_constraint(check.feature)
+        return check.ok or self.constraint_id is not None
 
     def _form_constraint(self, feature_link: int) -> None:
         bc = self.bc
@@ -435,6 +486,7 @@ class Platform:
         if self.constraint_id is not None:
             self.bc.removeConstraint(self.constraint_id)
             self.constraint_id = None
+        self._grasp_failed_ticks = 0
 
     def in_workspace(self) -> bool:
         """The stage is inside its workspace (away from its travel ends)."""

@@ -1,4 +1,6 @@
-"""The bench's physics: URDF kinematics, compliance law, free glide, joint limits, grasp rule."""
+"""The bench's physics: URDF kinematics, compliance law, free glide, joint limits, rest.
+
+The grasp rule has its own file, test_grasp.py."""
 
 from __future__ import annotations
 
@@ -96,46 +98,6 @@ def _close(platform, opening: float, steps: int = 30) -> bool:
         platform.step_physics(SimConfig().substeps)
         grasped = platform.update_grasp()
     return grasped
-
-
-def test_two_finger_grasp_forms_the_constraint_and_opening_releases_it():
-    pl = Platform(SimConfig())
-    try:
-        _place_fin_between_fingers(pl)
-        assert _close(pl, 0.0)
-        assert pl.constraint_id is not None
-        left, right = pl.finger_contacts()
-        assert left & right == {pl.stage_links["handle_left"]}
-        assert not _close(pl, GRIPPER_STROKE, steps=5)
-        assert pl.constraint_id is None
-    finally:
-        pl.close()
-
-
-def test_no_constraint_without_two_finger_contact():
-    pl = Platform(SimConfig())
-    try:
-        # nothing between the fingers: closing on air grasps nothing
-        _place_fin_between_fingers(pl, dx=0.25)
-        assert not _close(pl, 0.0)
-        assert pl.constraint_id is None
-        # one finger pressing on the fin (the stage locked so that it keeps pressing)
-        _place_fin_between_fingers(pl, locked=True)
-        pl.release_grasp()
-        fin_y = pl.grasp_features()[0][1]
-        # shift the target so the fin sits off-centre, touching only the left finger when closed
-        pl.reset(
-            GRASP_Q, GRIPPER_STROKE, pl.target_pose()[:2] + np.array([0.0, 0.022]), 0.0, np.zeros(2)
-        )
-        pl.stage_locked = True
-        assert pl.grasp_features()[0][1] == pytest.approx(fin_y + 0.022, abs=1e-6)
-        assert not _close(pl, 0.0)
-        left, right = pl.finger_contacts()
-        assert left and not right
-        assert pl.squeezing()
-        assert pl.constraint_id is None
-    finally:
-        pl.close()
 
 
 def test_held_target_comes_to_rest():

@@ -7,7 +7,8 @@
 # possibly empty. CORRACT_PROFILE in the environment is NOT seen by DVC: change `profile:` in
 # params.yaml to switch the pipeline's profile.
 #
-#   record -> ingest -> pairs -> train@{act,corract,dp}
+#   record -> ingest -> pairs -> train@{act,corract,dp} --> evaluate@{policy}-{scenario}
+#                       bench (latency per policy) ------^        limits (spacecraft)
 #
 # The MLflow run of each train stage goes to mlflow.db (not a DVC output: the tracking database is
 # shared by every stage and sweep); `corract train init-tracking` runs first so parallel stages
@@ -100,4 +101,73 @@ stages:
       - models/${item.policy}.ckpt
     metrics:
       - models/${item.policy}.json:
+          cache: false
+  bench:
+    # inference latency per policy at the profile's sizes (random weights: latency does not
+    # depend on them); evaluate models it (corract/rollout.py)
+    cmd: python bench/latency.py --profile ${profile} --out results/bench/latency_${profile}.json
+    deps:
+      - bench/latency.py
+      - corract/policies
+      - corract/nn
+    params:
+      - profile
+      - policy
+      - data
+      - sim.control_hz
+      - profiles.smoke.policy
+      - profiles.cpu.policy
+      - profiles.paper.policy
+    outs:
+      - results/bench/latency_${profile}.json:
+          cache: false
+  limits:
+    cmd: corract limits --out results/limits.json
+    deps:
+      - corract/spacecraft.py
+      - pipeline/commands/limits.py
+      - sim/assets/piper_x.urdf
+    params:
+      - spacecraft
+      - sim.masd_limits
+    metrics:
+      - results/limits.json:
+          cache: false
+  evaluate:
+    matrix:
+      policy: ${eval.policies}
+      scenario: ${eval.scenarios}
+    cmd: >-
+      corract eval --policy ${item.policy} --scenario ${item.scenario}
+      --out results/eval/${item.policy}-${item.scenario}
+    deps:
+      - models/${item.policy}.ckpt
+      - results/bench/latency_${profile}.json
+      - sim
+      - corract/rollout.py
+      - corract/evaluate.py
+      - corract/metrics.py
+      - corract/spacecraft.py
+      - corract/policies
+      - corract/nn
+      - pipeline/commands/eval.py
+    params:
+      - eval
+      - sim
+      - spacecraft
+      - data.pair_gap
+      - inference
+      - profile
+      - profiles.smoke.eval
+      - profiles.cpu.eval
+      - profiles.paper.eval
+      - profiles.smoke.sim
+      - profiles.cpu.sim
+      - profiles.paper.sim
+    outs:
+      - results/eval/${item.policy}-${item.scenario}/episodes.parquet
+      - results/eval/${item.policy}-${item.scenario}/traces
+      - results/eval/${item.policy}-${item.scenario}/videos
+    metrics:
+      - results/eval/${item.policy}-${item.scenario}/metrics.json:
           cache: false

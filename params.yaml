@@ -12,6 +12,9 @@ sim:
   image_height: 96
   image_width: 128
   episode_seconds: 30.0
+  # MASD (rad/s^2) is taken over the executed targets at control_hz; the paper gives no rate.
+  # The same per-step jitter reads rate^2 larger: 9x at 30 Hz (the paper profile) vs 10 Hz, so
+  # these limits are stricter there (see sim/task.py).
   masd_limits: {j1: 0.178, j2: 0.255}
   rest_speed: 0.001
   rest_hold_seconds: 1.0
@@ -95,8 +98,25 @@ inference:
   agg_k: 0.01
   agg_convention: paper
 
+# Closed-loop evaluation (`corract eval`, stage evaluate). Seeds start at seed_offset, apart from
+# the demonstrations' seeds. Latency per policy: the bench stage's measurement unless set here.
 eval:
-  episodes: 20
+  policies: [act, corract, dp]
+  scenarios: [standard, low_light, camera_occlusion, target_occlusion, target_maneuver,
+              monte_carlo, grayscale]
+  episodes: 20  # per policy and main scenario
+  grid_episodes: 1  # per cell of monte_carlo / grayscale
+  workers: 2
+  keep_traces: 3
+  videos: 1
+  latency_ms: {}
+
+# The satellite under the arm (corract/spacecraft.py, stage limits): the paper's 300 kg base and
+# 0.1 N m reaction wheels; alpha_max = wheel_torque / I_eq at full extension.
+spacecraft:
+  base_mass: 300.0
+  wheel_torque: 0.1
+  joints: [joint1, joint2]
 
 paths:
   episodes_dir: data/episodes
@@ -127,6 +147,7 @@ profiles:
     # 3 epochs: what 2 cores train in under 2 hours for the three policies (measured times and
     # samples/s: README, Profiles; per run in models/<policy>.json).
     train: {epochs: 3}
+    eval: {}
     policy:
       # 96x128 images; the full ResNet-18 (32x down, as the paper): 3x4x512 features per camera,
       # 36 visual tokens, 24 cost tokens (cost CNN 3x4 -> 2x3). At batch 1 on 2 cores the time
@@ -142,4 +163,4 @@ profiles:
     data: {episodes: 50, image_height: 480, image_width: 640, chunk_size: 60}
     train: {epochs: 100, batch_size: 8, accelerator: auto, lr: 1.0e-5, lr_backbone: 1.0e-5}
     policy: {}
-    eval: {episodes: 50}
+    eval: {episodes: 50, grid_episodes: 50}

@@ -16,6 +16,7 @@ from typing import Any, Literal
 import yaml
 
 from corract.schema import ConfigError, build, deep_merge
+from corract.spacecraft import SpacecraftConfig
 from sim.config import CAMERA_NAMES, SimConfig
 
 PROFILES = ("smoke", "cpu", "paper")
@@ -119,6 +120,8 @@ class EvalConfig:
     """Closed-loop evaluation."""
 
     episodes: int = 20
+    policies: list[str] = field(default_factory=lambda: ["act", "corract", "dp"])
+    # the seven experiments: five main scenarios, then the two grids
     scenarios: list[str] = field(
         default_factory=lambda: [
             "standard",
@@ -126,13 +129,28 @@ class EvalConfig:
             "camera_occlusion",
             "target_occlusion",
             "target_maneuver",
+            "monte_carlo",
+            "grayscale",
         ]
     )
     seed_offset: int = 100_000  # evaluation seeds never overlap the training seeds
+    grid_episodes: int = 1  # episodes per cell of a grid scenario (monte_carlo, grayscale)
+    # inference latency (ms) per policy; a missing entry: the bench stage's measurement
+    latency_ms: dict[str, float] = field(default_factory=dict)
+    workers: int = 2
+    keep_traces: int = 3  # episodes whose chunks and torques are kept (report figures)
+    videos: int = 1  # episodes recorded as mp4
 
     def __post_init__(self) -> None:
-        if self.episodes < 1:
-            raise ValueError("episodes must be at least 1")
+        if self.episodes < 1 or self.grid_episodes < 1:
+            raise ValueError("episodes and grid_episodes must be at least 1")
+        if self.workers < 1:
+            raise ValueError("workers must be at least 1")
+        if self.keep_traces < 0 or self.videos < 0:
+            raise ValueError("keep_traces and videos must be non-negative")
+        bad = {k: v for k, v in self.latency_ms.items() if v < 0}
+        if bad:
+            raise ValueError(f"latency_ms must be non-negative, got {bad}")
 
 
 @dataclass(frozen=True)
@@ -160,6 +178,7 @@ class Params:
     inference: InferenceConfig
     eval: EvalConfig
     paths: PathsConfig
+    spacecraft: SpacecraftConfig
     source: str = ""  # the file these came from
 
     def policy_config(self, name: str) -> Any:
@@ -177,6 +196,7 @@ _SECTIONS = {
     "inference": InferenceConfig,
     "eval": EvalConfig,
     "paths": PathsConfig,
+    "spacecraft": SpacecraftConfig,
 }
 
 

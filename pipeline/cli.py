@@ -6,6 +6,8 @@ import typer
 
 import pipeline  # noqa: F401  (telemetry defaults)
 from pipeline.commands import data, model, sim, train
+from pipeline.commands import eval as eval_cmd
+from pipeline.commands import limits as limits_cmd
 
 app = typer.Typer(
     help="corract: inter-frame correlation ACT on a simulated capture bench.",
@@ -16,6 +18,8 @@ app.add_typer(sim.app, name="sim", help="Run the simulated bench (rollouts, vide
 app.add_typer(data.app, name="data", help="Record, ingest and cache demonstrations.")
 app.add_typer(train.app, name="train", help="Train policies (Lightning, MLflow-tracked).")
 app.add_typer(model.app, name="model", help="Inspect policies (summary).")
+eval_cmd.register(app)
+limits_cmd.register(app)
 
 
 @app.command("params")

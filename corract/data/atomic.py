@@ -1,4 +1,4 @@
-"""Write a directory output atomically: build it under a temporary name beside the target, rename.
+"""Write outputs atomically: build them under a temporary name beside the target, then rename.
 
 A stage killed part way (kill -9) leaves only a hidden `.<name>.tmp-<pid>` folder, which no reader
 accepts (readers open the target name and check its format attributes, which are written last);
@@ -69,3 +69,18 @@ def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
     os.replace(tmp, target)
     if old.exists():
         shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink()
+
+
+@contextlib.contextmanager
+def atomic_file(target: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside `target`; on success it replaces `target`, on error it is
+    removed (so a reader never sees a half-written file)."""
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(target)
+    tmp = target.with_name(f"{_temp_prefix(target)}{os.getpid()}")
+    try:
+        yield tmp
+        os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -1,0 +1,294 @@
+"""Closed-loop evaluation: seeded episodes of one policy on one scenario, in worker processes.
+
+`evaluate(spec)` runs every (cell, seed) episode of an `EvalSpec` (each in its own env reset,
+so results do not depend on which worker ran it or on the worker count: every worker uses one
+torch thread and the episode seed fixes the env and DP's sampling noise) and returns one row per
+episode plus the traces of the first `keep_traces` episodes (chunks, efforts, reaction torque)
+for the figures. `summarize(rows)` gives the rates with 95% Wilson intervals and the means that
+DVC reads as metrics. The loop and the latency model are `corract.rollout`'s.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import multiprocessing as mp
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from corract.metrics import cluster_divergence, tool_points, wilson_interval
+from corract.spacecraft import SpacecraftConfig
+
+ARM_JOINTS = ("joint1", "joint2", "joint3", "joint4", "joint5", "joint6")
+TORQUE_WINDOW_S = 2.0  # efforts kept this long before and after the first grasp
+
+
+@dataclass(frozen=True)
+class EvalSpec:
+    """What to evaluate; picklable, so it travels to the worker processes."""
+
+    policy: str  # a registered policy name, or "expert"
+    checkpoint: str | None  # policy file (None for the expert)
+    scenario: str
+    cells: tuple[int | None, ...]  # (None,) for a scenario without a grid
+    seeds: tuple[int, ...]
+    sim: Any  # SimConfig
+    gap: int  # data.pair_gap the policy was trained with
+    latency_ms: float
+    spacecraft: SpacecraftConfig = field(default_factory=SpacecraftConfig)
+    keep_traces: int = 3  # episodes whose traces (chunks, torques) are returned
+    record: int = 1  # episodes whose camera frames are returned (videos)
+
+    def episodes(self) -> list[tuple[int, int | None, int]]:
+        """(index, cell, seed) of every episode, cells outermost."""
+        pairs = [(c, s) for c in self.cells for s in self.seeds]
+        return [(i, c, s) for i, (c, s) in enumerate(pairs)]
+
+
+def file_hash(path: str | Path | None) -> str:
+    """First 16 hex digits of a file's sha256 ("" for none)."""
+    if path is None:
+        return ""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]
+
+
+# ---------------------------------------------------------------------- one worker
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(spec: EvalSpec) -> None:
+    """Build the env, the chunk source and the spacecraft model once per process."""
+    import torch
+
+    import sim
+    from corract.rollout import Executor, ExpertSource, PolicySource, latency_steps
+    from corract.spacecraft import ArmModel
+
+    torch.set_num_threads(1)  # the same arithmetic in every worker, whatever their number
+    env = sim.make_env(spec.scenario, config=spec.sim)
+    dt = spec.sim.control_dt
+    if spec.policy == "expert":
+        source: Any = ExpertSource(env)
+        executor = Executor(latency=latency_steps(spec.latency_ms, dt), aggregate=True)
+    else:
+        from corract.policies.io import load_policy
+
+        policy = load_policy(spec.checkpoint)
+        check_compatible(policy, spec)
+        source = PolicySource(policy, spec.gap)
+        inf = policy.inference
+        aggregate = inf.temporal_agg and policy.name != "dp"
+        steps = policy.config.n_action_steps if policy.name == "dp" else inf.n_action_steps
+        executor = Executor(
+            latency=latency_steps(spec.latency_ms, dt),
+            aggregate=aggregate,
+            n_action_steps=steps,
+            agg_k=inf.agg_k,
+            agg_convention=inf.agg_convention,
+        )
+    from sim.assets import make_urdf
+
+    _WORKER.update(
+        spec=spec,
+        env=env,
+        source=source,
+        executor=executor,
+        model=ArmModel.from_urdf(Path(make_urdf.HERE) / "piper_x.urdf"),
+    )
+
+
+def check_compatible(policy: Any, spec: EvalSpec) -> None:
+    """The bench must render what the policy was trained on (size, rate, cameras)."""
+    f = policy.features
+    cfg = spec.sim
+    if (cfg.image_height, cfg.image_width) != (f.image_height, f.image_width):
+        raise ValueError(
+            f"{spec.checkpoint}: policy {policy.name} was trained on {f.image_height}x"
+            f"{f.image_width} images but the bench renders {cfg.image_height}x{cfg.image_width} "
+            "(sim.image_height/width); evaluate with the profile it was trained with"
+        )
+    if abs(cfg.control_hz - f.fps) > 1e-6:
+        raise ValueError(
+            f"{spec.checkpoint}: policy {policy.name} was trained at {f.fps:g} Hz but the bench "
+            f"runs at {cfg.control_hz} Hz (sim.control_hz)"
+        )
+    missing = sorted(set(f.cameras) - set(cfg.cameras))
+    if missing:
+        raise ValueError(f"{spec.checkpoint}: the bench has no camera(s) {missing}")
+
+
+def _episode(task: tuple[int, int | None, int]) -> dict[str, Any]:
+    from corract.rollout import run_episode
+
+    index, cell, seed = task
+    w = _WORKER
+    spec, env = w["spec"], w["env"]
+    record = index < spec.record
+    trace = run_episode(env, w["source"], w["executor"], seed, cell=cell, record=record)
+    row, extra = episode_row(spec, trace, w["model"], cell, seed)
+    keep = index < spec.keep_traces
+    return {
+        "index": index,
+        "row": row,
+        "trace": extra if keep else None,
+        "frames": trace.frames if index < spec.record else [],
+    }
+
+
+def episode_row(
+    spec: EvalSpec, trace: Any, model: Any, cell: int | None, seed: int
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The episode's row and its kept traces (see the module docstring)."""
+    from corract.rollout import latency_steps
+    from corract.spacecraft import reaction_torque
+    from sim.config import JOINT_NAMES
+
+    cfg, info = spec.sim, trace.info
+    dt = cfg.control_dt
+    lo, hi = (np.array(b) for b in action_bounds())
+    targets = np.vstack([trace.qpos[0], np.clip(np.array(trace.actions), lo, hi)])  # (T+1, 7)
+    craft = spec.spacecraft
+    tau = reaction_torque(model, targets[:, :6], dt, ARM_JOINTS, craft.joints, craft.base_mass)
+    alpha = np.zeros((len(targets), 6))
+    if len(targets) >= 3:
+        alpha[1:-1] = (targets[2:, :6] - 2 * targets[1:-1, :6] + targets[:-2, :6]) / dt**2
+    grasped = np.array(trace.grasped, bool)
+    first = int(np.argmax(grasped)) if grasped.any() else None
+    joint_chunks = [(t, c[:, :6]) for t, c in trace.chunks]
+    div_q, _ = cluster_divergence(joint_chunks, trace.steps)
+    ee_chunks = [(t, tool_points(c)) for t, c in joint_chunks] if len(trace.chunks) else []
+    div_ee, per_step_ee = cluster_divergence(ee_chunks, trace.steps)
+    row: dict[str, Any] = {
+        "policy": spec.policy,
+        "checkpoint_hash": file_hash(spec.checkpoint),
+        "scenario": spec.scenario,
+        "cell": -1 if cell is None else int(cell),
+        "seed": int(seed),
+        "success": bool(info["is_success"]),
+        "relaxed_success": bool(info["relaxed_success"]),
+        "grasped": bool(info["grasped"]),
+        "ever_grasped": bool(grasped.any()),
+        "stopped": bool(info["grasped"] and info["target_speed"] < cfg.rest_speed),
+        "target_lost": bool(info["target_lost"]),
+        "time_to_grasp": float((first + 1) * dt) if first is not None else float("nan"),
+        "episode_seconds": float(trace.steps * dt),
+        "control_hz": float(cfg.control_hz),
+        "divergence_joint": div_q,
+        "divergence_ee": div_ee,
+        "latency_ms": float(spec.latency_ms),
+        "latency_steps": latency_steps(spec.latency_ms, dt),
+        "wall_seconds": float(trace.wall_seconds),
+        "chunks": len(trace.chunks),
+    }
+    for j in JOINT_NAMES[:6]:
+        row[f"masd_{j}"] = float(info["masd"][j])
+        row[f"rms_jerk_{j}"] = float(info["rms_jerk"][j])
+    for k, joint in enumerate(craft.joints):
+        j = f"j{ARM_JOINTS.index(joint) + 1}"
+        row[f"peak_alpha_{j}"] = float(np.abs(alpha[:, ARM_JOINTS.index(joint)]).max())
+        row[f"peak_torque_{j}"] = float(np.abs(tau[:, k]).max())
+    row["wheel_saturated"] = bool(np.abs(tau).max() > craft.wheel_torque)
+    extra = {
+        "targets": targets.astype(np.float32),
+        "qpos": np.array(trace.qpos, np.float32),
+        "effort": np.array(trace.effort, np.float32),
+        "reaction_torque": tau.astype(np.float32),
+        "chunk_t": np.array([t for t, _ in trace.chunks], np.int64),
+        "chunks": np.array([c for _, c in trace.chunks], np.float32)
+        if trace.chunks and len({len(c) for _, c in trace.chunks}) == 1
+        else np.zeros((0, 0, 0), np.float32),
+        "divergence_ee_per_step": per_step_ee.astype(np.float32),
+        "grasp_step": -1 if first is None else first + 1,
+    }
+    if first is not None:  # joint efforts around the gripper's closure
+        w = round(TORQUE_WINDOW_S / dt)
+        a, b = max(0, first + 1 - w), min(len(trace.effort), first + 1 + w + 1)
+        extra["closure_effort"] = np.array(trace.effort[a:b], np.float32)
+        extra["closure_t"] = (np.arange(a, b) - (first + 1)) * dt
+    return row, extra
+
+
+def action_bounds() -> tuple[list[float], list[float]]:
+    """The action bounds the bench clips to (joint limits, gripper 0 .. stroke)."""
+    from sim.piper import GRIPPER_STROKE, JOINT_LOWER, JOINT_UPPER
+
+    return [*JOINT_LOWER, 0.0], [*JOINT_UPPER, GRIPPER_STROKE]
+
+
+# ---------------------------------------------------------------------- many workers
+def evaluate(
+    spec: EvalSpec, workers: int = 2, progress: Callable[[dict[str, Any]], None] | None = None
+) -> list[dict[str, Any]]:
+    """Run every episode of `spec`; results in episode order, whatever the worker count."""
+    tasks = spec.episodes()
+    if workers <= 1 or len(tasks) <= 1:
+        _init_worker(spec)
+        try:
+            out = []
+            for task in tasks:
+                out.append(_episode(task))
+                if progress is not None:
+                    progress(out[-1])
+            return out
+        finally:
+            _close_worker()
+    ctx = mp.get_context("spawn")  # PyBullet and torch state never cross a fork
+    out = []
+    with ctx.Pool(min(workers, len(tasks)), initializer=_init_worker, initargs=(spec,)) as pool:
+        for result in pool.imap(_episode, tasks):
+            out.append(result)
+            if progress is not None:
+                progress(result)
+    return sorted(out, key=lambda r: r["index"])
+
+
+def _close_worker() -> None:
+    env = _WORKER.pop("env", None)
+    if env is not None:
+        env.close()
+    _WORKER.clear()
+
+
+def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Rates with 95% Wilson intervals and means over episodes (the DVC metrics)."""
+    if not rows:
+        raise ValueError("no episodes to summarize")
+    n = len(rows)
+    out: dict[str, Any] = {"episodes": n}
+    for key in ("success", "relaxed_success", "ever_grasped", "stopped", "wheel_saturated"):
+        k = sum(bool(r[key]) for r in rows)
+        lo, hi = wilson_interval(k, n)
+        out[f"{key}_rate"] = k / n
+        out[f"{key}_ci95"] = [lo, hi]
+    for key in rows[0]:
+        if key.startswith(("masd_", "rms_jerk_", "peak_", "divergence_")) or key in (
+            "time_to_grasp",
+            "episode_seconds",
+        ):
+            vals = np.array([r[key] for r in rows], float)
+            vals = vals[np.isfinite(vals)]
+            out[f"mean_{key}"] = float(vals.mean()) if len(vals) else None
+    masd = [out[f"mean_masd_j{i}"] for i in range(1, 7)]
+    jerk = [out[f"mean_rms_jerk_j{i}"] for i in range(1, 7)]
+    out["mean_masd_all_joints"] = float(np.mean(masd))
+    out["mean_rms_jerk_all_joints"] = float(np.mean(jerk))
+    out["control_hz"] = rows[0]["control_hz"]
+    out["latency_ms"] = rows[0]["latency_ms"]
+    out["latency_steps"] = rows[0]["latency_steps"]
+    wall = sum(r["wall_seconds"] for r in rows)
+    out["episodes_per_second_per_worker"] = n / wall if wall > 0 else None
+    cells = sorted({r["cell"] for r in rows})
+    if cells != [-1]:
+        out["cells"] = {
+            str(c): sum(r["success"] for r in rows if r["cell"] == c)
+            / max(1, sum(r["cell"] == c for r in rows))
+            for c in cells
+        }
+    return out

@@ -1,0 +1,240 @@
+"""Closed-loop evaluation: the latency model, the frame history, workers, errors, the CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from corract.config import load_params
+from corract.data.pairs import pair_indices
+from corract.policies import make_policy
+from corract.policies.io import save_policy
+from corract.policies.summary import features_from_params
+from corract.rollout import Executor, PolicySource, latency_steps, run_episode
+from pipeline.cli import app
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def smoke():
+    return load_params(profile="smoke")
+
+
+@pytest.fixture(scope="module")
+def act_file(tmp_path_factory, smoke) -> Path:
+    """A smoke-size ACT with random weights (the loop does not care how good it is)."""
+    torch.manual_seed(0)
+    policy = make_policy("act", smoke.policy_config("act"), features_from_params(smoke, 7), None)
+    return save_policy(policy, tmp_path_factory.mktemp("models") / "act.ckpt")
+
+
+def test_latency_steps_rule():
+    assert latency_steps(0.0, 0.1) == 0
+    assert latency_steps(35.0, 0.1) == 0  # fits within one period: ACT's own evaluation
+    assert latency_steps(100.0, 0.1) == 0
+    assert latency_steps(101.0, 0.1) == 2
+    assert latency_steps(250.0, 0.1) == 3
+    assert latency_steps(1200.0, 0.1) == 12
+    with pytest.raises(ValueError):
+        latency_steps(float("nan"), 0.1)
+
+
+def _coded_chunk(t: int, k: int = 10) -> np.ndarray:
+    """A chunk predicted at step t whose entry i is 100 t + i in every dimension: (k, 7)."""
+    return (100.0 * t + np.arange(k, dtype=np.float32))[:, None] * np.ones((1, 7), np.float32)
+
+
+@pytest.mark.parametrize("aggregate", [True, False])
+def test_a_late_chunk_drops_its_stale_actions(aggregate):
+    ex = Executor(latency=3, aggregate=aggregate, n_action_steps=5, agg_k=0.0)
+    hold = np.full(7, -1.0, np.float32)
+    ex.reset(hold)
+    executed, queried = [], []
+    for s in range(10):
+        if ex.wants_query(s):
+            queried.append(s)
+            ex.add(s, _coded_chunk(s))
+        executed.append(float(ex.action(s)[0]))
+    assert executed[:3] == [-1.0, -1.0, -1.0]  # the arm holds until the first chunk arrives
+    # the first chunk (from step 0) is applied at step 3 with ITS action for step 3
+    assert executed[3] == 3.0
+    if aggregate:  # one inference at a time: queries at 0, 3, 6, 9
+        assert queried == [0, 3, 6, 9]
+        # step 6: chunks from 0 (entry 6) and 3 (entry 3), equal weights with k = 0
+        assert executed[6] == pytest.approx((6.0 + 303.0) / 2)
+    else:  # queue of 5: the next query when the policy is free and the queue would run out
+        assert queried == [0, 5]
+        assert executed[4] == 4.0  # steps 3, 4 of chunk 0 ...
+        assert executed[5:8] == [4.0, 4.0, 4.0]  # ... then its last action while chunk 5 is late
+        assert executed[8] == 503.0
+
+
+def test_without_latency_the_queue_equals_select_action(smoke, act_file):
+    """L = 0, no aggregation: the executor runs n_action_steps of each chunk as the policy's own
+    select_action queue does."""
+    from corract.policies.io import load_policy
+
+    policy = load_policy(act_file)
+    chunks = [_coded_chunk(t, policy.features.chunk_size) for t in range(12)]
+    ex = Executor(latency=0, aggregate=False, n_action_steps=4)
+    ex.reset(np.zeros(7, np.float32))
+    got = []
+    for s in range(12):
+        if ex.wants_query(s):
+            ex.add(s, chunks[s])
+        got.append(ex.action(s)[0])
+    # queries at 0, 4, 8; each runs its own first four actions
+    assert got == [0, 1, 2, 3, 400, 401, 402, 403, 800, 801, 802, 803]
+
+
+class _Spy:
+    """A chunk source that records what the loop hands it (for the wrapper tests)."""
+
+    wants_info = False
+
+    def __init__(self, inner: PolicySource) -> None:
+        self.inner, self.calls = inner, []
+
+    def reset(self, obs, seed, *rest):
+        assert not rest, "a learned policy's reset must not receive info"
+        self.inner.reset(obs, seed)
+
+    def observe(self, obs):
+        self.inner.observe(obs)
+
+    def predict(self, obs, *rest):
+        assert not rest, "a learned policy must not receive info"
+        self.calls.append((obs, self.inner.history[0]))
+        return self.inner.predict(obs)
+
+
+def test_learned_policy_sees_observations_only_and_training_padding(smoke, act_file):
+    import sim
+    from corract.policies.io import load_policy
+
+    policy = load_policy(act_file)
+    gap = 3
+    spy = _Spy(PolicySource(policy, gap))
+    env = sim.make_env("standard", config=smoke.sim, episode_seconds=1.0)
+    try:
+        trace = run_episode(env, spy, Executor(latency=0, aggregate=True), seed=4)
+    finally:
+        env.close()
+    with pytest.raises(RuntimeError, match="must not receive info"):
+        spy.inner.predict(spy.calls[0][0], {"target_pose": 0})
+    n = trace.steps
+    # the previous frame is exactly the one the frame-pair cache pairs with step t
+    prev = pair_indices(np.array([n]), gap, 2)["prev_index"]
+    frames = [obs for obs, _ in spy.calls]
+    for t, (_, prev_obs) in enumerate(spy.calls):
+        assert prev_obs is frames[prev[t]]
+    assert len(trace.chunks) == n and trace.chunks[0][1].shape == (policy.features.chunk_size, 7)
+
+
+def test_wrong_image_size_is_a_clear_error(smoke, act_file):
+    import sim
+    from corract.policies.io import load_policy
+
+    env = sim.make_env("standard", config=smoke.sim, image_height=96, image_width=128)
+    try:
+        src = PolicySource(load_policy(act_file), 1)
+        obs, _ = env.reset(seed=0)
+        with pytest.raises(ValueError, match=r"renders 96x128 but policy act was trained on 48x64"):
+            src.reset(obs, 0)
+    finally:
+        env.close()
+
+
+def _eval(args: list[str]):
+    return runner.invoke(app, ["eval", *args, "--profile", "smoke", "--no-track"])
+
+
+@pytest.mark.slow
+def test_rows_are_identical_for_one_and_two_workers(tmp_path, act_file):
+    common = ["--policy", "act", "--checkpoint", str(act_file), "--latency-ms", "250"]
+    common += ["--scenario", "standard", "--episodes", "2", "--seed", "7"]
+    for w in (1, 2):
+        res = _eval([*common, "--workers", str(w), "--out", str(tmp_path / f"w{w}")])
+        assert res.exit_code == 0, res.output
+    a = pd.read_parquet(tmp_path / "w1" / "episodes.parquet").drop(columns="wall_seconds")
+    b = pd.read_parquet(tmp_path / "w2" / "episodes.parquet").drop(columns="wall_seconds")
+    pd.testing.assert_frame_equal(a, b)
+    assert (a["latency_steps"] == 3).all() and (a["latency_ms"] == 250.0).all()
+    metrics = json.loads((tmp_path / "w2" / "metrics.json").read_text())
+    assert metrics["episodes"] == 2 and len(metrics["success_ci95"]) == 2
+    assert sorted(p.name for p in (tmp_path / "w2" / "traces").iterdir()) == [
+        "seed7.npz",
+        "seed8.npz",
+    ]
+
+
+def test_expert_through_eval_matches_sim_rollout(tmp_path):
+    res = _eval(
+        [
+            "--policy",
+            "expert",
+            "--episodes",
+            "2",
+            "--seed",
+            "3",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path / "ev"),
+        ]
+    )
+    assert res.exit_code == 0, res.output
+    rows = pd.read_parquet(tmp_path / "ev" / "episodes.parquet")
+    roll = runner.invoke(
+        app, ["sim", "rollout", "--episodes", "2", "--seed", "3", "--json", "--profile", "smoke"]
+    )
+    assert roll.exit_code == 0, roll.output
+    ref = json.loads(roll.stdout)["per_episode"]
+    assert list(rows["success"]) == [r["success"] for r in ref]
+    np.testing.assert_allclose(rows["masd_j2"], [r["masd"]["j2"] for r in ref], rtol=1e-6)
+    assert (rows["latency_steps"] == 0).all()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--policy", "act", "--checkpoint", "nope.ckpt"], "no policy checkpoint"),
+        (["--policy", "expert", "--scenario", "moon"], "unknown scenario 'moon'"),
+        (["--policy", "expert", "--scenario", "standard", "--cell", "1"], "has no grid cells"),
+        (["--policy", "act", "--checkpoint", "ACT"], "no latency measurement"),  # no bench run
+    ],
+)
+def test_bad_input_is_a_clear_error_and_writes_nothing(
+    tmp_path, monkeypatch, act_file, args, message
+):
+    params = Path("params.yaml").resolve()
+    monkeypatch.chdir(tmp_path)  # paths resolve against the working directory: no bench here
+    args = [str(act_file) if a == "ACT" else a for a in args]
+    out = tmp_path / "out"
+    res = _eval([*args, "--out", str(out), "--params", str(params)])
+    assert res.exit_code != 0
+    assert message in str(res.exception) + res.output
+    assert not out.exists()
+
+
+def test_a_policy_of_another_image_size_is_refused(tmp_path):
+    cpu = load_params(profile="cpu")
+    torch.manual_seed(0)
+    policy = make_policy(
+        "act", load_params(profile="smoke").policy_config("act"), features_from_params(cpu, 7), None
+    )
+    path = save_policy(policy, tmp_path / "act96.ckpt")
+    out = tmp_path / "out"
+    res = _eval(
+        ["--policy", "act", "--checkpoint", str(path), "--latency-ms", "0", "--out", str(out)]
+    )
+    assert res.exit_code != 0
+    assert "trained on 96x128 images but the bench renders 48x64" in str(res.exception)
+    assert not out.exists()

@@ -84,8 +84,7 @@ def _init_worker(spec: EvalSpec) -> None:
         check_compatible(policy, spec)
         source = PolicySource(policy, spec.gap)
         inf = policy.inference
-        aggregate = inf.temporal_agg and policy.name != "dp"
-        steps = policy.config.n_action_steps if policy.name == "dp" else inf.n_action_steps
+        aggregate, steps = policy.execution
         executor = Executor(
             latency=latency_steps(spec.latency_ms, dt),
             aggregate=aggregate,

@@ -69,7 +69,6 @@ class PolicySource:
         f = policy.features
         self.cameras, self.size = tuple(f.cameras), (f.image_height, f.image_width)
         self.prev_cameras = tuple(policy.prev_cameras)
-        self.uses_prev_qpos = bool(self.prev_cameras) and policy.name == "dp"
         self.history: deque[dict[str, Any]] = deque(maxlen=self.gap + 1)
 
     def reset(self, obs: dict[str, Any], seed: int) -> None:
@@ -124,14 +123,13 @@ class ExpertSource:
     wants_info = True
 
     def __init__(self, env: Any) -> None:
-        from sim.expert import ScriptedExpert
-
         self.env = env
-        self.expert: ScriptedExpert | None = None
-        self._factory = ScriptedExpert.from_env
+        self.expert: Any = None
 
     def reset(self, obs: dict[str, Any], seed: int, info: dict | None = None) -> None:
-        self.expert = self._factory(self.env, seed)
+        from sim.expert import ScriptedExpert
+
+        self.expert = ScriptedExpert.from_env(self.env, seed)
         self.expert.reset(obs, info, seed=seed)
 
     def observe(self, obs: dict[str, Any]) -> None:

@@ -155,6 +155,14 @@ class Policy(nn.Module):
         """Cameras whose frame at t - gap the policy needs (`prev_images`)."""
         return ()
 
+    @property
+    def execution(self) -> tuple[bool, int]:
+        """How chunks are executed: (temporal aggregation, actions run per chunk without it).
+
+        `select_action` follows it; so does the closed loop of `corract.rollout`.
+        """
+        return self.inference.temporal_agg, self.inference.n_action_steps
+
     def compute_loss(self, batch: dict[str, Any]) -> dict[str, Tensor]:
         raise NotImplementedError
 
@@ -163,12 +171,13 @@ class Policy(nn.Module):
 
     @torch.no_grad()
     def select_action(self, obs: dict[str, Any]) -> Tensor:
-        """The action to execute now, (B, D): temporal aggregation or a queue of n_action_steps."""
-        if self.inference.temporal_agg:
+        """The action to execute now, (B, D): temporal aggregation or a queue (`execution`)."""
+        aggregate, n_steps = self.execution
+        if aggregate:
             return self._aggregator(self.predict_action_chunk(obs))
         if not self._queue:
             chunk = self.predict_action_chunk(obs)  # (B, k, D)
-            n = min(self.inference.n_action_steps, chunk.shape[1])
+            n = min(n_steps, chunk.shape[1])
             self._queue.extend(chunk[:, i] for i in range(n))
         return self._queue.popleft()
 

@@ -128,6 +128,11 @@ class DiffusionPolicy(Policy):
     def prev_cameras(self) -> tuple[str, ...]:
         return self.features.cameras if self.config.n_obs_steps == 2 else ()
 
+    @property
+    def execution(self) -> tuple[bool, int]:
+        """No temporal aggregation: n_action_steps of each horizon run (diffusion_policy)."""
+        return False, self.config.n_action_steps
+
     def _cond(self, net: DPNet, obs: dict[str, Any]) -> Tensor:
         cams = self.features.cameras
         self.check_images(obs["images"], cams, "images")
@@ -169,14 +174,6 @@ class DiffusionPolicy(Policy):
             ts = torch.full((b,), t, device=cond.device, dtype=torch.long)
             x = self.scheduler.step(net.unet(x, ts, cond), t, x)
         return self.unnorm_action(x)
-
-    @torch.no_grad()
-    def select_action(self, obs: dict[str, Any]) -> Tensor:
-        """Execute n_action_steps of each predicted horizon (no temporal aggregation)."""
-        if not self._queue:
-            chunk = self.predict_action_chunk(obs)
-            self._queue.extend(chunk[:, i] for i in range(self.config.n_action_steps))
-        return self._queue.popleft()
 
     def ema_decay(self, step: int) -> float:
         c = self.config

@@ -24,6 +24,9 @@ class SimConfig:
     episode_seconds: float = 30.0
     cameras: tuple[str, ...] = CAMERA_NAMES
     # Success thresholds (paper: MASD of J1 <= 0.178 rad/s^2, of J2 <= 0.255 rad/s^2; J3+ free).
+    # MASD is taken over the executed targets at control_hz; the paper gives no rate. The same
+    # per-step jitter reads control_hz^2 larger: 9x at 30 Hz (paper profile) vs 10 Hz, so the
+    # same limits are stricter at higher rates (sim/task.py says what scales how).
     masd_limits: dict[str, float] = field(default_factory=lambda: {"j1": 0.178, "j2": 0.255})
     rest_speed: float = 0.001  # m/s: the target counts as at rest below this speed
     rest_hold_seconds: float = 1.0  # ... held for this long

@@ -5,7 +5,8 @@ qpos, qvel, effort = Box((7,), float32)): J1..J6 (rad, rad/s, N m) and the gripp
 opening in m, its rate in m/s, the mean finger force in N).
 Action: Box((7,), float32) of absolute targets, J1..J6 in rad and the gripper opening in m
 (0 .. GRIPPER_STROKE), clipped to the limits of `sim.piper`. One step = `config.substeps` physics
-ticks at `config.physics_hz`.
+ticks at `config.physics_hz`. An action of another shape, or with a NaN or infinite element, is a
+ValueError naming the element, raised before anything changes (the caller may catch it and go on).
 
 `info` (reset and step) carries the privileged state: is_success (strict), relaxed_success,
 grasped, target_pose (x, y, z, yaw), target_velocity (vx, vy, yaw rate), target_speed (m/s),
@@ -13,7 +14,19 @@ grasp_features (F, 4) with grasp_feature_names (see `Platform.grasp_features`: g
 closing-direction yaw; fins are taken from above), ee_pose (flange xyz + quaternion xyzw),
 tcp_position, time (s), step, masd and rms_jerk (j1..j6 over the executed targets so far, the
 initial pose first), at_rest_seconds (how long the target has been grasped and below
-`rest_speed`), target_lost, episode_seed, cell.
+`rest_speed`), target_lost, episode_seed, cell (the grid cell of this episode, fixed or drawn;
+None outside grid scenarios).
+
+Randomness: the episode seed (drawn from the env's generator, or fixed by `reset(seed=...)`)
+seeds three independent streams: [seed, 0] the physics start, [seed, 1] image effects, [seed, 2]
+the grid cell when none is fixed. So drawing a cell never shifts the start: `monte_carlo` with seed
+s starts the target exactly as `standard` with seed s (grayscale sets offset and speed from its
+cell by design; its yaw still pairs).
+
+Reset restores everything of an episode: after any actions (and a caught bad one) an episode
+equals the same seed in a fresh env bit for bit. If the physics ever went non-finite, Bullet has
+dropped the bodies from the simulation for good (see `Platform.poisoned`), so reset then builds a
+new world.
 
 Termination: `terminated` when the target has been grasped and at rest for `rest_hold_seconds`
 (relaxed success; strict success if the MASD limits also hold), or when the target is lost (the
@@ -30,7 +43,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sim.cameras import Cameras
-from sim.config import SimConfig
+from sim.config import JOINT_NAMES, SimConfig
 from sim.piper import GRIPPER_STROKE, JOINT_LOWER, JOINT_UPPER
 from sim.platform import FEATURE_LINKS, Platform
 from sim.scenarios import Scenario, UnknownNameError, get_scenario, registered_scenarios
@@ -57,10 +70,7 @@ class CaptureEnv(gym.Env):
         if cell is not None:
             scenario._check_cell(cell)
         self._init_seed = seed
-        self.platform = Platform(self.config)
-        self.cameras = Cameras(
-            self.platform.bc, self.config, self.platform.arm_id, self.platform.arm_links["link6"]
-        )
+        self._build_bench()
         self.criteria = SuccessCriteria.from_config(self.config)
         h, w = self.config.image_height, self.config.image_width
         lo = np.append(JOINT_LOWER - 0.5, -0.01).astype(np.float32)
@@ -87,6 +97,17 @@ class CaptureEnv(gym.Env):
         self._grasped = False
         self._done = False
         self.episode_seed: int | None = None
+        # The cell of the current episode: `cell` if fixed, else drawn at reset (None before).
+        self.episode_cell: int | None = None
+
+    def _build_bench(self) -> None:
+        """A new PyBullet world (platform, the scenario's bodies) and the cameras that render it."""
+        self.platform = Platform(self.config)
+        self.scenario.build_scene(self.platform.bc, self.config)
+        self.platform.save_state()  # reset restores the world with the scenario's bodies in it
+        self.cameras = Cameras(
+            self.platform.bc, self.config, self.platform.arm_id, self.platform.arm_links["link6"]
+        )
 
     # ---------------------------------------------------------------- pickling
     def __getstate__(self) -> dict[str, Any]:
@@ -101,11 +122,18 @@ class CaptureEnv(gym.Env):
         self.__init__(state["scenario"], state["seed"], state["config"], state["cell"])
 
     def scenario_spec(self) -> dict[str, Any]:
-        """The scenario's name and parameters (JSON-serialisable), plus the cell if any."""
+        """The scenario's name and parameters (JSON-serialisable), plus the cell if any.
+
+        The cell is the current episode's (`cell`, `cell_values`: its grid values, `cell_drawn`:
+        True when drawn from the cell stream, False when fixed by make_env or a reset option);
+        before the first reset only a fixed cell is known.
+        """
         spec = self.scenario.spec()
-        if self.cell is not None:
-            spec["cell"] = self.cell
-            spec["cell_values"] = self.scenario.cells()[self.cell]
+        cell = self.episode_cell if self.episode_cell is not None else self.cell
+        if cell is not None:
+            spec["cell"] = cell
+            spec["cell_values"] = self.scenario.cells()[cell]
+            spec["cell_drawn"] = self.cell is None
         return spec
 
     # ---------------------------------------------------------------- gym API
@@ -117,13 +145,18 @@ class CaptureEnv(gym.Env):
         unknown = set(options) - {"cell"}
         if unknown:
             raise UnknownNameError(f"reset: unknown option(s) {sorted(unknown)}; known: ['cell']")
-        if "cell" in options:
-            self.scenario._check_cell(options["cell"])
+        if "cell" in options:  # fixes the cell from now on; None goes back to drawing one
+            if options["cell"] is not None:
+                self.scenario._check_cell(options["cell"])
             self.cell = options["cell"]
+        if self.platform.poisoned:  # restoreState cannot revive it (see Platform.poisoned)
+            self.platform.close()
+            self._build_bench()
         self.episode_seed = int(self.np_random.integers(2**31 - 1))
-        rng = np.random.default_rng([self.episode_seed, 0])
-        image_rng = np.random.default_rng([self.episode_seed, 1])
-        start = self.scenario.reset(self.config, rng, image_rng, self.cell)
+        rng, image_rng, cell_rng = (np.random.default_rng([self.episode_seed, k]) for k in range(3))
+        cell = self.cell if self.cell is not None else self.scenario.draw_cell(cell_rng)
+        start = self.scenario.reset(self.config, rng, image_rng, cell)
+        self.episode_cell = cell
         self.platform.reset(
             start.arm_q, start.gripper, start.target_xy, start.target_yaw, start.target_velocity
         )
@@ -136,7 +169,7 @@ class CaptureEnv(gym.Env):
     def step(self, action):
         if self._done:
             raise RuntimeError("step() called after the episode ended; call reset()")
-        a = np.asarray(action, dtype=np.float64).reshape(7)
+        a = self._check_action(action)
         q, g = self.platform.set_targets(a[:6], a[6])
         self._targets.append(np.append(q, g))
         t = self._step * self.config.control_dt
@@ -165,11 +198,35 @@ class CaptureEnv(gym.Env):
             self.platform = None
 
     # ---------------------------------------------------------------- helpers
+    def _check_action(self, action: Any) -> np.ndarray:
+        """The action as a (7,) float64 array; a ValueError naming the problem otherwise.
+
+        Why raise rather than hold the last target: a NaN reaching PyBullet ruins the world for
+        good (see `Platform.poisoned`), and a silent hold would hide the bug in a policy.
+        """
+        a = np.asarray(action, dtype=np.float64)
+        shape = self.action_space.shape
+        if a.shape != shape:
+            raise ValueError(
+                f"action must have shape {shape} (targets of {', '.join(JOINT_NAMES)}), "
+                f"got shape {a.shape}"
+            )
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            i = int(bad[0])
+            more = f" (and {bad.size - 1} more non-finite element(s))" if bad.size > 1 else ""
+            raise ValueError(
+                f"action[{i}] ({JOINT_NAMES[i]}) is {a[i]}; actions must be finite{more}"
+            )
+        return a
+
     def _observe(self) -> dict[str, Any]:
         qpos, qvel, effort = self.platform.joint_state()
         space = self.observation_space
+        t = self._step * self.config.control_dt
+        self.scenario.before_render(self.platform, t)
         images = self.cameras.render(self._lighting)
-        images = self.scenario.process_images(images, self._step * self.config.control_dt, self)
+        images = self.scenario.process_images(images, t, self)
         return {
             "images": images,
             "qpos": np.clip(qpos, space["qpos"].low, space["qpos"].high).astype(np.float32),
@@ -199,7 +256,7 @@ class CaptureEnv(gym.Env):
             "at_rest_seconds": self._hold,
             "target_lost": bool(lost),
             "episode_seed": self.episode_seed,
-            "cell": self.cell,
+            "cell": self.episode_cell,
         }
 
 

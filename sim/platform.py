@@ -67,6 +67,7 @@ STAGE_FORCES = (2000.0, 2000.0)  # N, the stage's velocity loop is stiff
 # Force resolution of the mount's F/T sensor (N): smaller readings are solver noise, not contact
 # (a small 6-axis sensor resolves a few mN).
 SENSOR_RESOLUTION = 2e-3
+JOINT_SPEED_CAP = 2.0  # x the rated joint velocity: the solver clamps faster joint motion
 SOLVER_ITERATIONS = 20  # PyBullet's default is 50; 20 holds the grasp and halves a tick's cost
 POSITION_GAIN = 0.3
 VELOCITY_GAIN = 1.0
@@ -147,6 +148,10 @@ class Platform:
                 spinningFriction=0.01,
                 frictionAnchor=1,
             )
+        # Hard hits can make the solver drive a joint far beyond its motor's speed (a random-action
+        # fuzz saw 73 rad/s at the wrist); a geared servo is not back-driven that fast.
+        for j, vmax in zip(self.joint_ids, JOINT_VELOCITY, strict=True):
+            bc.changeDynamics(self.arm_id, j, maxJointVelocity=JOINT_SPEED_CAP * float(vmax))
         self.constraint_id: int | None = None
         self.grasp_rule = GraspRule()
         self._grasp_failed_ticks = 0
@@ -161,9 +166,25 @@ class Platform:
         self.gripper_target = GRIPPER_STROKE
         self.joint_targets = HOME_Q.copy()
         self._ticked = False
+        # Set (by step_physics) once a joint state went non-finite. Bullet then marks the bodies'
+        # colliders DISABLE_SIMULATION ("Overflow in AABB", btCollisionWorld::updateSingleAabb);
+        # that flag is sticky, restoreState does not touch it and PyBullet cannot clear it for a
+        # multibody, and an island of disabled colliders counts as asleep (unless a contact joins
+        # it to an active body): its joint motors are never solved again (the arm hangs limp, the
+        # effort keeps the NaN of the bad tick).
+        # Only a new world is clean: `reset` refuses, CaptureEnv.reset builds a new Platform.
+        self.poisoned = False
         self._state_id = bc.saveState()
 
     # ---------------------------------------------------------------- construction helpers
+    def save_state(self) -> None:
+        """Make the world as it is now the state every `reset` restores.
+
+        For bodies added after construction (a scenario's scene): restoreState needs the bodies
+        of the saved state, so they must be in it.
+        """
+        self._state_id = self.bc.saveState()
+
     def _joint_map(self, body: int) -> dict[str, int]:
         return {
             self.bc.getJointInfo(body, j)[1].decode(): j for j in range(self.bc.getNumJoints(body))
@@ -203,7 +224,16 @@ class Platform:
         target_yaw: float,
         target_velocity: np.ndarray,
     ) -> None:
-        """Put the bench in an episode's initial state (the only place positions are set)."""
+        """Put the bench in an episode's initial state (the only place positions are set).
+
+        Raises:
+            RuntimeError: the world is poisoned (`poisoned`); only a new Platform is clean.
+        """
+        if self.poisoned:
+            raise RuntimeError(
+                "this PyBullet world held a non-finite joint state and dropped the bodies from "
+                "the simulation for good (restoreState cannot undo that): build a new Platform"
+            )
         bc = self.bc
         bc.restoreState(self._state_id)
         self.release_grasp()
@@ -223,13 +253,28 @@ class Platform:
         self._last_stage_v = v.copy()
         self.last_contact_force = np.zeros(2)
         self._ticked = False  # PyBullet keeps the last episode's motor torques until a tick
+        self._last_ticks = 0
         self._measured_velocity = None
         self.set_targets(arm_q, gripper_opening)
 
     def set_targets(self, q: np.ndarray, gripper_opening: float) -> tuple[np.ndarray, float]:
-        """Clip and apply absolute joint targets (rad) and the gripper opening (m)."""
+        """Clip and apply absolute joint targets (rad) and the gripper opening (m).
+
+        Raises:
+            ValueError: `q` is not (6,) or a value is not finite (nothing is applied then: a NaN
+                target would poison the world, see `poisoned`).
+        """
         bc = self.bc
-        q = np.clip(np.asarray(q, float), JOINT_LOWER, JOINT_UPPER)
+        q = np.asarray(q, float)
+        if q.shape != (len(self.joint_ids),):
+            raise ValueError(
+                f"joint targets must have shape ({len(self.joint_ids)},), got {q.shape}"
+            )
+        if not (np.isfinite(q).all() and math.isfinite(gripper_opening)):
+            raise ValueError(
+                f"targets must be finite, got q={q.tolist()}, gripper={gripper_opening}"
+            )
+        q = np.clip(q, JOINT_LOWER, JOINT_UPPER)
         g = float(np.clip(gripper_opening, 0.0, GRIPPER_STROKE))
         for j, target, force, vmax in zip(
             self.joint_ids, q, JOINT_FORCE, JOINT_VELOCITY, strict=True
@@ -310,6 +355,10 @@ class Platform:
         if ticks > 0:
             end = [s[0] for s in states(stage, joints, physicsClientId=cid)]
             self._measured_velocity = (np.array(end) - np.array(start)) / (ticks * dt)
+            arm = states(self.arm_id, self.joint_ids + self.finger_ids, physicsClientId=cid)
+            values = [x for s in arm for x in s[:2]] + end + [vx, vy]
+            if not all(math.isfinite(x) for x in values):
+                self.poisoned = True
 
     # ---------------------------------------------------------------- state
     def joint_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

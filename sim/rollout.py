@@ -4,7 +4,9 @@
 agent that has `reset(obs, info, seed=None)` and `act(obs, info) -> (7,)`). `run_rollouts` runs a
 batch of seeded episodes with a progress bar and `summarize` turns the results into the JSON the
 CLI prints. MASD and RMS jerk are the env's own (`info["masd"]`, `info["rms_jerk"]`, computed by
-`sim.task` from the executed joint targets); nothing here recomputes them.
+`sim.task` from the executed joint targets); nothing here recomputes them. Both are taken at the
+control rate, which every row carries as `control_hz`: MASD of the same per-step jitter grows with
+the rate squared (see `sim.task`), so values are only comparable at the same `control_hz`.
 """
 
 from __future__ import annotations
@@ -32,9 +34,14 @@ class Agent(Protocol):
 
 @dataclass
 class EpisodeResult:
-    """What one episode produced. `frames` holds the side-by-side views when recorded."""
+    """What one episode produced. `frames` holds the side-by-side views when recorded.
+
+    `cell` is the grid cell the episode ran (None outside grid scenarios); `masd` (rad/s^2, per
+    joint) and `rms_jerk` (rad/s^3) are over the executed targets sampled at `control_hz`.
+    """
 
     seed: int | None
+    cell: int | None
     steps: int
     sim_seconds: float
     wall_seconds: float
@@ -42,6 +49,7 @@ class EpisodeResult:
     relaxed_success: bool
     grasped: bool
     terminated: bool
+    control_hz: float
     masd: dict[str, float]
     rms_jerk: dict[str, float]
     final_target_speed: float
@@ -100,6 +108,7 @@ def run_episode(
             break
     return EpisodeResult(
         seed=seed,
+        cell=None if info.get("cell") is None else int(info["cell"]),
         steps=steps,
         sim_seconds=float(info.get("time", np.nan)),
         wall_seconds=time.perf_counter() - t0,
@@ -107,6 +116,7 @@ def run_episode(
         relaxed_success=bool(info["relaxed_success"]),
         grasped=bool(info["grasped"]),
         terminated=bool(terminated),
+        control_hz=float(env.unwrapped.config.control_hz),
         masd=_metric_dict(info["masd"], "masd"),
         rms_jerk=_metric_dict(info["rms_jerk"], "rms_jerk"),
         final_target_speed=float(info["target_speed"]),
@@ -171,9 +181,17 @@ def run_rollouts(
 
 
 def summarize(results: Sequence[EpisodeResult], *, rows: bool = True) -> dict[str, Any]:
-    """The rollout JSON: rates, MASD / RMS jerk (mean over episodes per joint), throughput."""
+    """The rollout JSON: rates, MASD / RMS jerk (mean over episodes per joint), throughput.
+
+    Raises:
+        ValueError: no results, or results at different control rates (their MASD and jerk are
+            on different scales, a mean of them means nothing).
+    """
     if not results:
         raise ValueError("no episodes to summarize")
+    rates = sorted({r.control_hz for r in results})
+    if len(rates) > 1:
+        raise ValueError(f"episodes at different control rates {rates} Hz: MASD not comparable")
     n = len(results)
     steps = sum(r.steps for r in results)
     wall = sum(r.wall_seconds for r in results)
@@ -182,6 +200,7 @@ def summarize(results: Sequence[EpisodeResult], *, rows: bool = True) -> dict[st
         "success_rate": sum(r.success for r in results) / n,
         "relaxed_success_rate": sum(r.relaxed_success for r in results) / n,
         "grasp_rate": sum(r.grasped for r in results) / n,
+        "control_hz": rates[0],  # the rate MASD and RMS jerk are measured at
         "masd": {j: float(np.mean([r.masd[j] for r in results])) for j in METRIC_JOINTS},
         "rms_jerk": {j: float(np.mean([r.rms_jerk[j] for r in results])) for j in METRIC_JOINTS},
         "masd_max": {j: float(np.max([r.masd[j] for r in results])) for j in METRIC_JOINTS},

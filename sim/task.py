@@ -9,6 +9,15 @@ Pure numpy; the env, the expert and every evaluation reuse these (no second copy
   of every joint in `masd_limits` (paper: J1 <= 0.178, J2 <= 0.255) within its limit.
   Relaxed success drops the MASD condition.
 Series too short for a difference (fewer than 3 or 4 samples) give 0.
+
+What MASD depends on: it is measured at the control rate (dt = 1 / control_hz), and the paper that
+sets the limits gives no rate. A smooth motion (a physical acceleration a) reads a at any rate.
+But jitter of the same size per step (the targets zig-zag by +-s every step: |d2| = 4 s at every
+sample) reads 4 s / dt^2, so 30 Hz weighs it (30/10)^2 = 9 times more than 10 Hz. A single jump
+of h in an otherwise still series gives |d2| = h at two samples: its peak h / dt^2 also scales 9x,
+while the mean over the T-2 samples of a fixed duration D (T - 2 = D / dt - 1) is
+2 h / ((T - 2) dt^2), about 3x. The same limits are therefore stricter at higher control rates;
+every rollout row carries `control_hz` next to `masd` (tests/sim/test_task.py shows the scaling).
 """
 
 from __future__ import annotations

@@ -66,7 +66,8 @@ def rollout(
     cell: int | None = typer.Option(
         None,
         min=0,
-        help="grid scenarios (monte_carlo, grayscale): run this cell, else one per episode",
+        help="grid scenarios (monte_carlo, grayscale): run this cell, else one is drawn per "
+        "episode (each row reports its cell)",
     ),
     video: Path | None = typer.Option(None, help="write an mp4 of the three views side by side"),
     video_all: bool = typer.Option(
@@ -77,7 +78,11 @@ def rollout(
     profile: str | None = typer.Option(None, help="params profile: smoke, cpu or paper"),
     params_file: Path | None = typer.Option(None, "--params", help="params.yaml to use"),
 ) -> None:
-    """Run seeded episodes and report success rates, MASD and RMS jerk (rad/s^2, rad/s^3)."""
+    """Run seeded episodes and report success rates, MASD and RMS jerk (rad/s^2, rad/s^3).
+
+    MASD and jerk are taken over the executed targets at the control rate (`control_hz` in the
+    JSON and in every row): the same per-step jitter weighs rate^2 times more.
+    """
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -159,7 +164,7 @@ def _print_table(summary: dict, console) -> None:
         f"{summary['steps_per_second']:.1f}",
     )
     console.print(head)
-    joints = Table(title="mean over episodes")
+    joints = Table(title=f"mean over episodes (at the control rate, {summary['control_hz']:g} Hz)")
     joints.add_column("metric")
     for j in summary["masd"]:
         joints.add_column(j, justify="right")

@@ -1,10 +1,12 @@
 """Scenario base class and the registry (name -> Scenario class, filled by `@register`).
 
 A scenario decides an episode's start (target position, heading, speed, yaw; arm pose), may act on
-the bench during the episode (`before_step`, e.g. a manoeuvre) and may alter the rendered images
-(`process_images`, e.g. low light, occluders). Its parameters are a small frozen dataclass
-(`Params`), overridable through `make_env(name, **params)`. Everything random comes from the
-generators handed to `reset`, which the env derives from the episode seed.
+the bench during the episode (`before_step`, e.g. a manoeuvre), may add bodies of its own to the
+scene (`build_scene`, once per world, e.g. occluders) and pose them for each frame
+(`before_render`), and may alter the rendered images (`process_images`, e.g. low light, lens
+blackouts). Its parameters are a small frozen dataclass (`Params`), overridable through
+`make_env(name, **params)`. Everything random comes from the generators handed to `reset`, which
+the env derives from the episode seed.
 
 Default start (every scenario unless it overrides `start`): the workpiece centre uniform in
 `SimConfig.target_start_x` x `target_start_y`; it moves toward the arm (-x) turned by a uniform
@@ -69,6 +71,14 @@ class Scenario:
         """Grid cells of a grid scenario (empty otherwise)."""
         return []
 
+    def draw_cell(self, cell_rng: np.random.Generator) -> int | None:
+        """A cell uniform over the grid (None without one), from the env's own cell stream.
+
+        A stream of its own, so that drawing a cell never shifts the start's draws (`rng`).
+        """
+        n = len(self.cells())
+        return int(cell_rng.integers(n)) if n else None
+
     def lighting(self) -> Lighting:
         return Lighting()
 
@@ -80,9 +90,16 @@ class Scenario:
         image_rng: np.random.Generator,
         cell: int | None,
     ) -> EpisodeStart:
-        """Start a new episode; `rng` drives physics choices, `image_rng` image effects."""
+        """Start a new episode; `rng` drives physics choices, `image_rng` image effects.
+
+        A grid scenario needs its `cell` (CaptureEnv draws one with `draw_cell` if none is fixed).
+        """
         if cell is not None:
             self._check_cell(cell)
+        elif self.cells():
+            raise ValueError(
+                f"scenario {self.name!r} is a grid: reset needs a cell (0..{len(self.cells()) - 1})"
+            )
         self.image_rng = image_rng
         return self.start(config, rng, cell)
 
@@ -102,6 +119,17 @@ class Scenario:
 
     def before_step(self, platform: Any, t: float) -> None:
         """Act on the bench before the physics of the control step starting at time `t`."""
+
+    def build_scene(self, bc: Any, config: SimConfig) -> None:
+        """Add the scenario's own bodies to a new world (BulletClient `bc`); default: none.
+
+        Called once per PyBullet world, before `Platform` saves the state that every episode's
+        reset restores (restoreState fails once the number of bodies differs), so bodies made here
+        come back with every reset and every rebuilt or unpickled env.
+        """
+
+    def before_render(self, platform: Any, t: float) -> None:
+        """Pose the bodies of `build_scene` for the frame of time `t` (called before a render)."""
 
     def process_images(
         self, images: dict[str, np.ndarray], t: float, env: Any

@@ -1,13 +1,16 @@
 """Grid scenarios: `monte_carlo` (arm initial pose) and `grayscale` (target offset x speed).
 
 Both expose `cells()`; `make_env(name, seed, cell=i)` or `reset(options={"cell": i})` picks one.
-Without a cell, one is drawn from the episode generator.
+Without a cell, the env draws one per episode from the episode seed's own cell stream
+(`Scenario.draw_cell`), so the start's draws are those of `standard` with the same seed.
 
 - monte_carlo: the arm starts at HOME_Q + (dq1, dq2, 0, 0, 0, 0) over the grid
-  `dq1_values` x `dq2_values` (rad); the target starts as in `standard`.
+  `dq1_values` x `dq2_values` (rad); the target starts as in `standard` (the same seed gives the
+  same target start).
 - grayscale: images are turned gray (luma, 3 equal channels) at test time; the grid is the target's
   initial lateral offset from the arm axis (y, m) x its speed (m/s); it starts at the middle of
-  `target_start_x` and moves straight toward the arm (heading -x), yaw as in `standard`.
+  `target_start_x` and moves straight toward the arm (heading -x), yaw as in `standard` (the same
+  seed gives the same yaw).
 """
 
 from __future__ import annotations
@@ -39,8 +42,7 @@ class MonteCarlo(Scenario):
         ]
 
     def start(self, config: SimConfig, rng: np.random.Generator, cell: int | None) -> EpisodeStart:
-        cells = self.cells()
-        c = cells[cell if cell is not None else int(rng.integers(len(cells)))]
+        c = self.cells()[cell]  # never None: Scenario.reset requires a grid's cell
         start = super().start(config, rng, cell)
         q = start.arm_q.copy()
         q[0] += c["dq1"]
@@ -72,9 +74,8 @@ class Grayscale(Scenario):
         ]
 
     def start(self, config: SimConfig, rng: np.random.Generator, cell: int | None) -> EpisodeStart:
-        cells = self.cells()
-        c = cells[cell if cell is not None else int(rng.integers(len(cells)))]
-        start = super().start(config, rng, cell)
+        c = self.cells()[cell]  # never None: Scenario.reset requires a grid's cell
+        start = super().start(config, rng, cell)  # the default draws, so the yaw pairs
         x = 0.5 * sum(config.target_start_x)
         return EpisodeStart(
             start.arm_q,

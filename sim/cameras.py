@@ -7,8 +7,9 @@ half field of view `FISHEYE_PINHOLE_HALF_FOV_DEG`) and distorts it with OpenCV's
 `cv2.remap`. Rays beyond the wide render's field come out black, like a fisheye's vignette.
 Images are RGB uint8 (H, W, 3) at `SimConfig.image_height` x `image_width`.
 
-`project(name, points)` maps world points to pixel coordinates of the last rendered frame (used
-by image-space occluders).
+`project(name, points)` maps world points to pixel coordinates of the last rendered frame, and
+`pinhole(name)` gives the view and projection a camera renders with now (analysis, e.g.
+segmentation masks in `sim.scenarios.visibility.target_visibility`).
 """
 
 from __future__ import annotations
@@ -141,6 +142,17 @@ class Cameras:
             self._views[name] = view
             out[name] = img
         return out
+
+    def pinhole(self, name: str) -> tuple[list, list, int, int]:
+        """View and projection matrices, width and height of the pinhole render of `name` now.
+
+        The hand-eye camera's is the wide render before the fisheye remap (same view matrix).
+        """
+        if name == "hand_eye":
+            return self._hand_eye_view(), self._wide_proj, *self._wh
+        view, proj, _ = self._fixed[name]
+        h, w = self.size
+        return view, proj, w, h
 
     def project(self, name: str, points: np.ndarray) -> np.ndarray:
         """(N, 2) pixel coordinates (u, v) of world points (N, 3) in the last frame of `name`.

@@ -5,7 +5,14 @@ Add a scenario: write a module here with a `Scenario` subclass decorated `@regis
 registry, so the new scenario is checked by them.
 """
 
-from sim.scenarios import grids, low_light, maneuver, occlusion, standard  # noqa: F401  (register)
+from sim.scenarios import (  # noqa: F401  (register)
+    grids,
+    lens,
+    low_light,
+    maneuver,
+    occlusion,
+    standard,
+)
 from sim.scenarios.base import (
     REGISTRY,
     EpisodeStart,

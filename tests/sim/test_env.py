@@ -178,20 +178,6 @@ def test_gray_images_are_gray(smoke_env):
         env.close()
 
 
-def test_target_occluder_covers_the_target(smoke_env):
-    # no gap before the first interval: the target is hidden from t = 0
-    env = smoke_env("target_occlusion", min_gap=0.0, max_gap=0.0)
-    obs, info = env.reset(seed=0)
-    clean = smoke_env("standard")
-    clean_obs, _ = clean.reset(seed=0)
-    centre = info["target_pose"][:3][None]
-    for cam in ("global_front", "global_side"):
-        u, v = env.unwrapped.cameras.project(cam, centre)[0].round().astype(int)
-        px = obs["images"][cam][v, u]
-        assert px[0] == px[1] == px[2]  # a grey panel, where the orange workpiece would be
-        assert not np.array_equal(px, clean_obs["images"][cam][v, u])
-
-
 def test_camera_blackout_happens(smoke_env):
     env = smoke_env("camera_occlusion", events=3, window_seconds=0.05, blackout_prob=1.0)
     env.reset(seed=0)

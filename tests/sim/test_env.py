@@ -64,8 +64,8 @@ def _same(a, b):
     )
 
 
-@pytest.mark.parametrize("name", ["standard", "low_light", "camera_occlusion"])
-def test_same_seed_same_observations(name, smoke_env):
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_determinism_same_seed_same_observations(name, smoke_env):
     e1, e2 = smoke_env(name), smoke_env(name)
     try:
         r1, r2 = _rollout(e1, 7), _rollout(e2, 7)
@@ -88,8 +88,10 @@ def test_make_env_seed_fixes_the_first_episode(smoke_env):
         e2.close()
 
 
-def test_pickle_recreates_an_equal_env(smoke_env):
-    env = smoke_env("target_maneuver", t_min=1.0)
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_pickle_recreates_an_equal_env(name, smoke_env):
+    # a scenario parameter override must survive pickling too
+    env = smoke_env(name, **({"t_min": 1.0} if name == "target_maneuver" else {}))
     clone = pickle.loads(pickle.dumps(env))
     try:
         assert clone.unwrapped.scenario_spec() == env.unwrapped.scenario_spec()

@@ -30,12 +30,12 @@ Simplifications, and why:
 Grasp: `grasped` follows the rule of `sim.grasp` (each pad on a side face of the same fin, the
 normals opposed, the fin between the pads, the opening blocked at the fin's width, a minimum
 squeeze per pad). With `SimConfig.grasp_constraint` (default on), a fixed constraint, force-limited
-to what the two pads' friction could hold, forms between gripper and fin only when the rule holds,
-and dissolves as soon as the gripper is commanded open or the rule has failed for more than
-`GraspRule.release_ticks` physics ticks (tests/sim/test_grasp.py). Why the weld: a pure friction
-grasp on the compliant stage jitters at 2-3 mm/s along the closing direction in PyBullet, so the
-target would never read as at rest (1 mm/s); with the constraint a held target settles below
-0.01 mm/s.
+to what the two pads' friction can hold at their measured squeeze (`weld_force`, updated every
+step), forms between gripper and fin only when the rule holds, and dissolves as soon as the
+gripper is commanded open or the rule has failed for more than `GraspRule.release_ticks` ticks
+(tests/sim/test_grasp.py). Why the weld: a pure friction grasp on the compliant stage jitters at
+2-3 mm/s along the closing direction in PyBullet, so the target would never read as at rest
+(1 mm/s); with the constraint a held target settles below 0.01 mm/s.
 """
 
 from __future__ import annotations
@@ -496,15 +496,25 @@ class Platform:
                 self.release_grasp()
             elif check.ok:
                 self._grasp_failed_ticks = 0
+                self.bc.changeConstraint(self.constraint_id, maxForce=self.weld_force(check))
             else:
                 self._grasp_failed_ticks += self._last_ticks
                 if self._grasp_failed_ticks > self.grasp_rule.release_ticks:
                     self.release_grasp()
         elif check.ok and self.config.grasp_constraint:
-            self._form_constraint(check.feature)
+            self._form_constraint(check.feature, self.weld_force(check))
         return check.ok or self.constraint_id is not None
 
-    def _form_constraint(self, feature_link: int) -> None:
+    @staticmethod
+    def weld_force(check: GraspCheck) -> float:
+        """What the pads' friction can hold now (N): mu times the two pads' squeeze.
+
+        The weld may never hold more than a friction grasp could (Coulomb: each pad transmits at
+        most mu N tangentially), so a policy cannot yank the target harder than real pads allow.
+        """
+        return FINGER_FRICTION * float(sum(check.squeeze))
+
+    def _form_constraint(self, feature_link: int, max_force: float) -> None:
         bc = self.bc
         g_link = self.arm_links["gripper_base"]
         gp, gq = self.link_pose(self.arm_id, g_link)
@@ -528,7 +538,7 @@ class Platform:
             parentFrameOrientation=rel_q,
             childFrameOrientation=(0, 0, 0, 1),
         )
-        bc.changeConstraint(cid, maxForce=2 * FINGER_FRICTION * FINGER_FORCE)
+        bc.changeConstraint(cid, maxForce=max_force)
         self.constraint_id = cid
 
     def release_grasp(self) -> None:

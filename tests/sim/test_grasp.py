@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 import sim
-from sim.assets.make_urdf import BODY_SIZE, FIN_SIZE, FINGER_SIZE, MOUNT_Z
+from sim.assets.make_urdf import BODY_SIZE, FIN_SIZE, FINGER_FORCE, FINGER_SIZE, MOUNT_Z
 from sim.config import SimConfig
 from sim.expert import ScriptedExpert, grasp_rotation
 from sim.grasp import FinFrame, GraspRule, PadContact, check_grasp
 from sim.kinematics import solve_ik
-from sim.platform import TOOL_FROM_FLANGE, Platform
+from sim.platform import FINGER_FRICTION, TOOL_FROM_FLANGE, Platform
 
 # The tool pointing down at about (0.315, 0, 0.100), closing along world +y (test_platform.py).
 GRASP_Q = np.array([0.0, 1.73062929, -1.01738158, 0.0, 0.79406273, 0.0])
@@ -74,6 +74,10 @@ def test_a_real_two_pad_grasp_holds_and_opening_releases(pl):
     assert check.ok and check.feature == pl.stage_links["handle_left"]
     assert min(check.squeeze) >= pl.grasp_rule.min_squeeze
     assert check.opening == pytest.approx(FIN_SIZE[1], abs=1e-3)
+    # the weld holds no more than the pads' friction could: mu x (left + right squeeze)
+    max_force = pl.bc.getConstraintInfo(pl.constraint_id)[10]
+    assert max_force == pytest.approx(FINGER_FRICTION * sum(check.squeeze), rel=1e-6)
+    assert max_force < 2 * FINGER_FRICTION * FINGER_FORCE  # far below the motors' 40 N per pad
     pl.set_targets(GRASP_Q, 0.07)  # command open: the weld goes at once
     pl.step_physics(pl.config.substeps)
     assert not pl.update_grasp() and pl.constraint_id is None

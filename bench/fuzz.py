@@ -29,7 +29,6 @@ import json
 import os
 import platform as host
 import sys
-import tempfile
 import time
 import traceback
 from collections.abc import Callable
@@ -41,6 +40,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import sim
+from corract.data.atomic import write_json
 from sim.assets.make_urdf import MOUNT_Z, STAGE_X, STAGE_Y
 from sim.config import JOINT_NAMES
 
@@ -272,14 +272,6 @@ def run_fuzz(
     }
 
 
-def write_json_atomic(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-    os.replace(tmp, path)
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     from tqdm import tqdm
 
@@ -297,7 +289,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         report = run_fuzz(
             args.episodes, args.episode_seconds, args.seed, args.scenarios, progress=bar.update
         )
-    write_json_atomic(args.out, report)
+    write_json(args.out, report)
     t = report["total"]
     summary = {
         k: t[k]

@@ -25,7 +25,6 @@ import json
 import os
 import platform as host
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -36,30 +35,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import sim
 from corract.config import load_params
-from sim.assets.make_urdf import BODY_SIZE, FIN_SIZE
+from corract.data.atomic import write_json
 from sim.expert import ScriptedExpert
 from sim.scenarios.occlusion import HAND_EYE_APPROACH_HIDDEN
-from sim.scenarios.visibility import inspect_target
+from sim.scenarios.visibility import box_centre_in_view, inspect_target
 
 FIXED = ("global_front", "global_side")
-
-
-def _old_panel_centre(env, cam: str, pose: np.ndarray) -> np.ndarray | None:
-    """Centre of the box the old image-space panel covered (the target's projected corners)."""
-    x, y, z, yaw = pose
-    hx, hy = BODY_SIZE[0] / 2, BODY_SIZE[1] / 2
-    c, s = np.cos(yaw), np.sin(yaw)
-    pts = np.array(
-        [
-            (x + c * dx - s * dy, y + s * dx + c * dy, zz)
-            for dx in (-hx, hx)
-            for dy in (-hy, hy)
-            for zz in (z - BODY_SIZE[2] / 2, z + BODY_SIZE[2] / 2 + FIN_SIZE[2])
-        ]
-    )  # (8, 3)
-    uv = env.unwrapped.cameras.project(cam, pts)
-    uv = uv[np.isfinite(uv).all(axis=1)]
-    return (uv.min(axis=0) + uv.max(axis=0)) / 2 if len(uv) else None
 
 
 def run_episode(cfg, seed: int, mode: str, sample_every: int) -> dict[str, Any]:
@@ -83,7 +64,7 @@ def run_episode(cfg, seed: int, mode: str, sample_every: int) -> dict[str, Any]:
             for cam in centres:
                 v = views[cam]
                 if v.occluder_centre is not None and v.target_centre is not None:
-                    old = _old_panel_centre(env, cam, info["target_pose"])
+                    old = box_centre_in_view(env, cam, info["target_pose"])
                     centres[cam].append((v.occluder_centre, v.target_centre, old))
         action = expert.act(obs, info) if expert is not None else hold
         obs, _, term, trunc, info = env.step(action)
@@ -172,14 +153,6 @@ def render_cost(cfg, steps: int, seed: int) -> dict[str, Any]:
     }
 
 
-def write_json_atomic(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-    os.replace(tmp, path)
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True, help="JSON file to write")
@@ -220,7 +193,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "cpus": os.cpu_count(),
         },
     }
-    write_json_atomic(args.out, out)
+    write_json(args.out, out)
     summary = {
         mode: {
             cam: {k: round(v[k]["mean"], 3) for k in ("hidden_fraction", "fully_hidden_fraction")}

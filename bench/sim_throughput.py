@@ -25,7 +25,6 @@ import os
 import platform as host
 import pstats
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -36,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import sim
 from corract.config import load_params
+from corract.data.atomic import write_json
 from sim.cameras import Cameras
 from sim.expert import ScriptedExpert
 
@@ -131,14 +131,6 @@ def measure_profile(
     }
 
 
-def write_json_atomic(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-    os.replace(tmp, path)
-
-
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True, help="JSON file to write")
@@ -171,7 +163,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     }
     if "cpu" in results:
         out["meets_target"] = bool(results["cpu"]["env_step_over_render"] <= TARGET_RATIO)
-    write_json_atomic(args.out, out)
+    write_json(args.out, out)
     summary = {
         k: {m: v[m] for m in ("env_step_s", "render_all_s", "steps_per_second")}
         for k, v in results.items()

@@ -12,6 +12,7 @@ import os
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 
 def _temp_prefix(target: Path) -> str:
@@ -84,3 +85,12 @@ def atomic_file(target: str | os.PathLike) -> Iterator[Path]:
         os.replace(tmp, target)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_json(target: str | os.PathLike, data: Any) -> Path:
+    """Write `data` as indented JSON to `target` atomically (`atomic_file`)."""
+    import json
+
+    with atomic_file(target) as tmp:
+        tmp.write_text(json.dumps(data, indent=2) + "\n")
+    return Path(target)

@@ -86,3 +86,27 @@ def target_visibility(env: Any) -> dict[str, float]:
     The frame hides the target from a camera when this is at most `visible_limit`.
     """
     return {name: view.visible for name, view in inspect_target(env).items()}
+
+
+def box_centre_in_view(env: Any, cam: str, pose: np.ndarray) -> np.ndarray | None:
+    """(2,) centre (u, v) of the target's projected bounding box in `cam`, None if behind it.
+
+    What the former image-space panel of `target_occlusion` covered: the reference that shows
+    how strongly an occluder that follows the target correlates with it.
+    """
+    from sim.assets.make_urdf import BODY_SIZE, FIN_SIZE
+
+    x, y, z, yaw = pose
+    hx, hy = BODY_SIZE[0] / 2, BODY_SIZE[1] / 2
+    c, s = np.cos(yaw), np.sin(yaw)
+    pts = np.array(
+        [
+            (x + c * dx - s * dy, y + s * dx + c * dy, zz)
+            for dx in (-hx, hx)
+            for dy in (-hy, hy)
+            for zz in (z - BODY_SIZE[2] / 2, z + BODY_SIZE[2] / 2 + FIN_SIZE[2])
+        ]
+    )  # (8, 3) corners, the fins' tops included
+    uv = env.unwrapped.cameras.project(cam, pts)
+    uv = uv[np.isfinite(uv).all(axis=1)]
+    return (uv.min(axis=0) + uv.max(axis=0)) / 2 if len(uv) else None

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 import sim
-from sim.assets.make_urdf import BODY_SIZE, FIN_SIZE
+from sim.assets.make_urdf import BODY_SIZE
 from sim.expert import ScriptedExpert
 from sim.scenarios.occlusion import HAND_EYE_APPROACH_HIDDEN, TargetOcclusionParams
-from sim.scenarios.visibility import inspect_target, target_visibility
+from sim.scenarios.visibility import box_centre_in_view, inspect_target, target_visibility
 
 SMOKE = {"image_height": 48, "image_width": 64}
 FIXED = ("global_front", "global_side")
@@ -27,24 +27,6 @@ SAMPLE_EVERY = 5
 
 def _hold(env) -> np.ndarray:
     return np.append(env.unwrapped.platform.joint_targets, 0.07).astype(np.float32)
-
-
-def _old_panel_centre(env, cam: str, pose: np.ndarray) -> np.ndarray | None:
-    """Centre of the box the old image-space panel covered: the target's projected corners."""
-    x, y, z, yaw = pose
-    hx, hy = BODY_SIZE[0] / 2, BODY_SIZE[1] / 2
-    c, s = np.cos(yaw), np.sin(yaw)
-    pts = np.array(
-        [
-            (x + c * dx - s * dy, y + s * dx + c * dy, zz)
-            for dx in (-hx, hx)
-            for dy in (-hy, hy)
-            for zz in (z - BODY_SIZE[2] / 2, z + BODY_SIZE[2] / 2 + FIN_SIZE[2])
-        ]
-    )  # (8, 3)
-    uv = env.unwrapped.cameras.project(cam, pts)
-    uv = uv[np.isfinite(uv).all(axis=1)]
-    return (uv.min(axis=0) + uv.max(axis=0)) / 2 if len(uv) else None
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +47,7 @@ def held():
                     visible[cam].append(view.visible)
                 for cam in FIXED if step % SAMPLE_EVERY == 0 else ():
                     v = views[cam]
-                    old = _old_panel_centre(env, cam, info["target_pose"])
+                    old = box_centre_in_view(env, cam, info["target_pose"])
                     if v.occluder_centre is not None and v.target_centre is not None:
                         centres[cam].append((v.occluder_centre, v.target_centre, old))
             _, _, term, trunc, info = env.step(hold)

@@ -164,7 +164,7 @@ def _abuse(env, rng: np.random.Generator) -> None:
         if terminated or truncated:
             env.reset(seed=int(rng.integers(1000)))
     pl.stage_locked = True
-    pl._form_constraint(pl.feature_ids[0])  # a weld left over from a "grasp"
+    pl._form_constraint(pl.feature_ids[0], 10.0)  # a weld left over from a "grasp"
     pl.step_physics(5)
 
 

@@ -238,3 +238,22 @@ def test_a_policy_of_another_image_size_is_refused(tmp_path):
     assert res.exit_code != 0
     assert "trained on 96x128 images but the bench renders 48x64" in str(res.exception)
     assert not out.exists()
+
+
+def test_an_eval_run_is_tracked_in_mlflow(tmp_path, monkeypatch):
+    import mlflow
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    out = tmp_path / "ev"
+    args = ["eval", "--policy", "expert", "--episodes", "1", "--seed", "2", "--workers", "1"]
+    res = runner.invoke(app, [*args, "--out", str(out), "--profile", "smoke"])
+    assert res.exit_code == 0, res.output
+    mlflow.set_tracking_uri(uri)
+    runs = mlflow.search_runs(experiment_names=["corract"])
+    assert list(runs["tags.mlflow.runName"]) == ["eval-expert-standard-smoke"]
+    run = runs.iloc[0]
+    assert run["tags.kind"] == "eval" and run["params.scenario"] == "standard"
+    assert run["metrics.success_rate"] == 1.0
+    files = {a.path for a in mlflow.MlflowClient(uri).list_artifacts(run["run_id"])}
+    assert {"metrics.json", "episodes.parquet", "traces", "videos"} <= files

@@ -257,3 +257,25 @@ def test_an_eval_run_is_tracked_in_mlflow(tmp_path, monkeypatch):
     assert run["metrics.success_rate"] == 1.0
     files = {a.path for a in mlflow.MlflowClient(uri).list_artifacts(run["run_id"])}
     assert {"metrics.json", "episodes.parquet", "traces", "videos"} <= files
+
+
+def test_diffusion_policy_runs_its_queue_through_the_loop(smoke):
+    """DP (two observation steps, no aggregation) under latency: chunks of n_action_steps."""
+    import sim
+
+    torch.manual_seed(0)
+    dp = make_policy("dp", smoke.policy_config("dp"), features_from_params(smoke, 7), None).eval()
+    aggregate, steps = dp.execution
+    assert not aggregate and steps == smoke.policy_config("dp").n_action_steps
+    env = sim.make_env("standard", config=smoke.sim, episode_seconds=1.5)
+    try:
+        ex = Executor(latency=2, aggregate=aggregate, n_action_steps=steps)
+        trace = run_episode(env, PolicySource(dp, smoke.data.pair_gap), ex, seed=1)
+    finally:
+        env.close()
+    starts = [t for t, _ in trace.chunks]
+    assert starts == list(range(0, trace.steps, max(2, steps)))  # one inference at a time
+    assert all(c.shape == (steps, 7) for _, c in trace.chunks)
+    # the arm held its start pose until the first chunk arrived at step 2
+    np.testing.assert_array_equal(trace.actions[0], trace.qpos[0])
+    np.testing.assert_array_equal(trace.actions[2], trace.chunks[0][1][2])

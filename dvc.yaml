@@ -99,6 +99,13 @@ stages:
       - profiles.paper.data
     outs:
       - models/${item.policy}.ckpt
+      # Lightning's last.ckpt, to resume a killed run: persist keeps it across `dvc repro` (DVC
+      # does not delete it before the stage runs); not cached (a checkpoint with optimizer
+      # state per run would fill the cache). The run resumes only from a checkpoint made with
+      # the same configuration (corract/train.py).
+      - models/${item.policy}.lightning:
+          persist: true
+          cache: false
     metrics:
       - models/${item.policy}.json:
           cache: false

@@ -76,6 +76,9 @@ policy:
     num_inference_steps: 100
     scheduler: ddpm
     use_ema: true
+    crop_ratio: 0.9  # random crop at training, centre crop at inference (CropRandomizer)
+    normalization: limits  # qpos/action [min, max] -> [-1, 1]; clip_sample clips there
+    limits_min_range: 0.02  # floor on max - min (a constant dim maps to 0)
 
 # Training (corract/train.py). Seeded with `seed` (no per-policy offset: every policy sees the
 # same split and batch order). Multi-GPU: accelerator gpu, devices N, strategy ddp, under torchrun.
@@ -83,15 +86,36 @@ train:
   epochs: 20
   max_steps: -1  # -1: no limit
   batch_size: 16
-  lr: 1.0e-4
-  lr_backbone: 1.0e-5
-  weight_decay: 1.0e-4
-  grad_clip: 10.0  # max gradient norm; 0 disables
   accelerator: cpu
   devices: 1
   strategy: auto
   precision: 32-true
   deterministic: true
+  # Resume: last.ckpt in models/<policy>.lightning/ (a persistent DVC output), written every
+  # checkpoint_every_n_steps optimizer steps (0: at every epoch end) and at the end of the run; a
+  # run resumes from it when it was made with the same configuration (not counting epochs and
+  # max_steps), else trains from scratch and says why.
+  checkpoint_every_n_steps: 0
+  resume: true
+  # Closed-loop evaluation during training: every eval_every_epochs epochs (0: off) a few
+  # episodes of eval_scenario (1 worker, latency 0), logged as eval/success at the step. Off in
+  # every profile: each episode costs a full 30 s rollout (not measured per profile yet).
+  eval_every_epochs: 0
+  eval_episodes: 3
+  eval_scenario: standard
+  # Optimisation per policy: AdamW, lr (lr_backbone: the backbones' rate, null = lr), betas, eps,
+  # weight_decay, scheduler constant | cosine (per step, to 0 at the last step) after
+  # warmup_steps of linear warm-up, grad_clip (max norm, 0: off). Defaults: each method's
+  # reference recipe (registered with the policy: corract/policies/{act,dp}/config.py). Image
+  # augmentation belongs to the policy (policy.dp.crop_ratio): inference crops too.
+  recipe:
+    act: &act_recipe  # ACT: constant 1e-5 (backbone 1e-5 fine-tunes ImageNet weights), wd 1e-4
+      {lr: 1.0e-5, lr_backbone: 1.0e-5, betas: [0.9, 0.999], eps: 1.0e-8, weight_decay: 1.0e-4,
+       scheduler: constant, warmup_steps: 0, grad_clip: 0.0}
+    corract: *act_recipe  # the paper trains corract as ACT
+    dp:  # diffusion_policy: 1e-4 on all weights, cosine after 500 warm-up steps
+      {lr: 1.0e-4, lr_backbone: null, betas: [0.95, 0.999], eps: 1.0e-8, weight_decay: 1.0e-6,
+       scheduler: cosine, warmup_steps: 500, grad_clip: 0.0}
 
 inference:
   temporal_agg: true
@@ -145,8 +169,24 @@ profiles:
     sim: {}
     data: {}
     # 3 epochs: what 2 cores train in under 2 hours for the three policies (measured times and
-    # samples/s: README, Profiles; per run in models/<policy>.json).
-    train: {epochs: 3}
+    # samples/s: README, Profiles; per run in models/<policy>.json). A checkpoint every 200 steps
+    # (a few minutes of training here): a killed run loses at most that.
+    train:
+      epochs: 3
+      checkpoint_every_n_steps: 200
+      # Departures from the reference recipes (3 epochs are 1,317 optimizer steps here,
+      # models/<policy>.json; the reference recipes are tuned for runs of thousands of epochs):
+      # - act, corract: lr 1e-4, not 1e-5: a short run from scratch; 1e-4 is what the measured
+      #   cpu runs used. lr_backbone = lr: the backbone trains from scratch (ACT's 1e-5
+      #   fine-tunes ImageNet weights); not measured otherwise.
+      # - act, corract: grad_clip 10 (LeRobot's norm; ACT's code does not clip): a guard for the
+      #   10x rate, as in the measured cpu runs.
+      # - dp: warmup_steps 100, not 500: 500 would be 38% of the run (a negligible start of
+      #   diffusion_policy's runs); 100 is 8%. Not measured against 500.
+      recipe:
+        act: &act_cpu_recipe {lr: 1.0e-4, lr_backbone: 1.0e-4, grad_clip: 10.0}
+        corract: *act_cpu_recipe
+        dp: {warmup_steps: 100}
     eval: {}
     policy:
       # 96x128 images; the full ResNet-18 (32x down, as the paper): 3x4x512 features per camera,
@@ -157,10 +197,16 @@ profiles:
       act: &act_cpu
         {d_model: 128, dim_feedforward: 512, n_heads: 4, backbone_layers: 4, shared_backbone: true}
       corract: {<<: *act_cpu}
-      dp: {down_dims: [128, 256, 512], n_keypoints: 32, backbone_layers: 4}
+      # DP samples with DDIM in 10 steps (diffusion_policy's fast variant; DDPM 100 stays
+      # available: scheduler ddpm, num_inference_steps 100; the trained network is the same).
+      # One chunk at batch 1, 1 thread, this 2-core machine busy with a training job: DDPM 100
+      # 1.4 s (14 control periods at 10 Hz, more than the 8 actions a chunk runs: every chunk
+      # would arrive stale), DDIM 10 0.21 s (3 periods, 5 of its 8 actions still ahead).
+      dp: {down_dims: [128, 256, 512], n_keypoints: 32, backbone_layers: 4, scheduler: ddim,
+           num_inference_steps: 10}
   paper:
     sim: {control_hz: 30, image_height: 480, image_width: 640}
     data: {episodes: 50, image_height: 480, image_width: 640, chunk_size: 60}
-    train: {epochs: 100, batch_size: 8, accelerator: auto, lr: 1.0e-5, lr_backbone: 1.0e-5}
+    train: {epochs: 100, batch_size: 8, accelerator: auto}  # the reference recipes
     policy: {}
     eval: {episodes: 50, grid_episodes: 50}

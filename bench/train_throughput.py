@@ -31,13 +31,13 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from corract.config import REPO_ROOT, Params, load_params
+from corract.data.atomic import write_json
 from corract.train import (
     PolicyModule,
     build_policy,
     count_parameters,
     make_datamodule,
     make_trainer,
-    write_json_atomic,
 )
 from sim.config import CAMERA_NAMES, JOINT_NAMES
 
@@ -102,8 +102,9 @@ def bench_policy(params: Params, name: str, pairs: Path, warmup: int, steps: int
         sanity_val_steps=0,
     )
     timer = StepTimer(warmup)
-    trainer = make_trainer(cfg, None, [timer], progress=False)
-    trainer.fit(PolicyModule(policy, cfg), datamodule=dm)
+    recipe = cfg.recipe_for(name)  # the policy's own optimiser, schedule and clipping
+    trainer = make_trainer(cfg, None, [timer], progress=False, grad_clip=recipe.grad_clip)
+    trainer.fit(PolicyModule(policy, cfg, recipe), datamodule=dm)
     seconds = timer.t_end - timer.t_start
     return {
         "samples_per_s": timer.samples / seconds,
@@ -162,7 +163,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "warmup_steps": args.warmup,
         "policies": results,
     }
-    write_json_atomic(args.out, report)
+    write_json(args.out, report)
     return report
 
 

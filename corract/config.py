@@ -8,6 +8,7 @@ the dotted key.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,16 +62,60 @@ class DataConfig:
 
 
 @dataclass(frozen=True)
+class RecipeConfig:
+    """One policy's optimisation recipe: AdamW, its learning-rate schedule, gradient clipping.
+
+    Every policy's reference recipe is registered with it (`register_policy(..., recipe=...)`,
+    e.g. ACT's in corract/policies/act/config.py) and `train.recipe.<policy>` in params.yaml
+    overrides it key by key. Image augmentation is not here: it changes what the network sees at
+    inference too (a centre crop), so it is part of the policy's config (`policy.dp.crop_ratio`).
+    """
+
+    optimizer: Literal["adamw"] = "adamw"
+    lr: float = 1e-4
+    # None: the main rate. ACT's 1e-5 backbone rate fine-tunes ImageNet weights; a from-scratch
+    # backbone (nothing can be downloaded here) trains at the main rate unless measured otherwise.
+    lr_backbone: float | None = None
+    betas: tuple[float, float] = (0.9, 0.999)
+    eps: float = 1e-8
+    weight_decay: float = 1e-4
+    # per optimizer step: "constant", or "cosine" decay to 0 at the run's last step (Lightning's
+    # estimated_stepping_batches); both after a linear warm-up from 0 over warmup_steps
+    scheduler: Literal["constant", "cosine"] = "constant"
+    warmup_steps: int = 0
+    grad_clip: float = 0.0  # max gradient norm; 0 disables
+
+    def __post_init__(self) -> None:
+        if self.lr <= 0:
+            raise ValueError("lr must be positive")
+        if self.lr_backbone is not None and self.lr_backbone < 0:
+            raise ValueError("lr_backbone must be non-negative (or null: the main rate)")
+        if not all(0.0 <= b < 1.0 for b in self.betas):
+            raise ValueError(f"betas must be in [0, 1), got {list(self.betas)}")
+        if self.eps <= 0:
+            raise ValueError("eps must be positive")
+        if self.weight_decay < 0:
+            raise ValueError("weight_decay must be non-negative")
+        if self.warmup_steps < 0:
+            raise ValueError("warmup_steps must be non-negative")
+        if self.grad_clip < 0:
+            raise ValueError("grad_clip must be non-negative (0 disables clipping)")
+
+    @property
+    def backbone_lr(self) -> float:
+        """The backbone group's rate: lr_backbone, or lr when it is null."""
+        return self.lr if self.lr_backbone is None else self.lr_backbone
+
+
+@dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation and Lightning trainer settings shared by every policy."""
+    """Lightning trainer settings shared by every policy, and each policy's recipe."""
 
     epochs: int = 20
     max_steps: int = -1  # -1: no step limit
     batch_size: int = 16
-    lr: float = 1e-4
-    lr_backbone: float = 1e-5
-    weight_decay: float = 1e-4
-    grad_clip: float = 10.0
+    # policy name -> its optimisation recipe; `resolve` fills in every registered policy
+    recipe: dict[str, RecipeConfig] = field(default_factory=dict)
     accelerator: str = "cpu"
     devices: int = 1
     strategy: str = "auto"  # "ddp" on a multi-GPU node; launch with torchrun/srun
@@ -80,20 +125,40 @@ class TrainConfig:
     # deterministic kernels where torch has them (ops without one warn, they do not fail)
     deterministic: bool = True
     sanity_val_steps: int = 2  # validation batches run before training, to fail early
+    # Resumable training: Lightning's last.ckpt in <models_dir>/<policy>.lightning/, written at
+    # every epoch end (0) or every this many optimizer steps (a kill loses at most that many),
+    # and at the end of the run. `corract train run` resumes from it when it was made with the
+    # same configuration (corract.train.resume_key), else trains from scratch and says why.
+    checkpoint_every_n_steps: int = 0
+    resume: bool = True
+    # Closed-loop evaluation during training (corract.train.ClosedLoopEval): every this many
+    # epochs (0: off) eval_episodes episodes of eval_scenario through corract.evaluate (1 worker,
+    # latency 0, the first seeds of eval.seed_offset), logged as eval/success at the step.
+    eval_every_epochs: int = 0
+    eval_episodes: int = 3
+    eval_scenario: str = "standard"
 
     def __post_init__(self) -> None:
         if self.epochs < 1:
             raise ValueError("epochs must be at least 1")
         if self.batch_size < 1:
             raise ValueError("batch_size must be at least 1")
-        if self.lr <= 0 or self.lr_backbone < 0:
-            raise ValueError("lr must be positive and lr_backbone non-negative")
         if self.max_steps < -1 or self.max_steps == 0:
             raise ValueError("max_steps must be -1 (no limit) or positive")
         if self.devices < 1:
             raise ValueError("devices must be at least 1")
-        if self.grad_clip < 0:
-            raise ValueError("grad_clip must be non-negative (0 disables clipping)")
+        if self.checkpoint_every_n_steps < 0:
+            raise ValueError("checkpoint_every_n_steps must be non-negative (0: epoch ends only)")
+        if self.eval_every_epochs < 0 or self.eval_episodes < 1:
+            raise ValueError("need eval_every_epochs >= 0 (0: off) and eval_episodes >= 1")
+
+    def recipe_for(self, policy: str) -> RecipeConfig:
+        """The recipe of `policy` (the registered reference recipe if params name none)."""
+        if policy in self.recipe:
+            return self.recipe[policy]
+        from corract.policies.registry import policy_recipe
+
+        return policy_recipe(policy)
 
 
 @dataclass(frozen=True)
@@ -200,6 +265,32 @@ _SECTIONS = {
 }
 
 
+def _with_reference_recipes(train: Any, known: list[str]) -> Any:
+    """`train` with `recipe.<policy>` of every registered policy: its reference recipe updated by
+    the keys params give (an unknown policy or key is an error naming it)."""
+    from corract.policies.registry import policy_recipe
+
+    if train is not None and not isinstance(train, dict):
+        return train  # build() reports the type error
+    train = dict(train or {})
+    given = train.get("recipe") or {}
+    if not isinstance(given, dict):
+        raise ConfigError(
+            f"train.recipe: expected a mapping of policy name -> recipe, got {given!r}"
+        )
+    bad = sorted(set(given) - set(known))
+    if bad:
+        raise ConfigError(f"train.recipe: unknown polic(ies) {bad}; registered: {known}")
+    recipes = {}
+    for name in known:
+        over = given.get(name) or {}
+        if not isinstance(over, dict):
+            raise ConfigError(f"train.recipe.{name}: expected a mapping, got {over!r}")
+        recipes[name] = {**dataclasses.asdict(policy_recipe(name)), **over}
+    train["recipe"] = recipes
+    return train
+
+
 def resolve(raw: dict[str, Any], profile: str | None = None, source: str = "params") -> Params:
     """Apply a profile to the raw mapping and build `Params`."""
     from corract.policies.registry import policy_config_cls, registered_policies
@@ -224,11 +315,12 @@ def resolve(raw: dict[str, Any], profile: str | None = None, source: str = "para
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"{source}: seed: expected a non-negative integer, got {seed!r}")
     try:
+        known = registered_policies()
+        merged["train"] = _with_reference_recipes(merged.get("train"), known)
         sections = {name: build(cls, merged.get(name), name) for name, cls in _SECTIONS.items()}
         policy_raw = merged.get("policy") or {}
         if not isinstance(policy_raw, dict):
             raise ConfigError("policy: expected a mapping of policy name -> settings")
-        known = registered_policies()
         bad = sorted(set(policy_raw) - set(known))
         if bad:
             raise ConfigError(f"policy: unknown polic(ies) {bad}; registered: {known}")

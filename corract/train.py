@@ -2,10 +2,12 @@
 
 The module knows nothing about a particular policy: it calls `policy.compute_loss(batch)` (a dict
 with `loss` and its components, e.g. `l1`, `kl` or `mse`), builds AdamW from
-`policy.param_groups(lr, lr_backbone, weight_decay)` (the backbone gets its own learning rate) and
-calls `policy.on_train_step_end()` after every optimizer step (Diffusion Policy updates its EMA
-there). Normalisation lives in the policy (it receives the cache's `stats`), so batches reach it
-raw: uint8 images, qpos and actions in joint units.
+`policy.param_groups(lr, lr_backbone, weight_decay)` (the backbone gets its own learning rate) with
+the policy's recipe (`train.recipe.<policy>`: betas, eps, a constant or cosine schedule per step
+after a linear warm-up, gradient clipping) and calls `policy.on_train_step_end()` after every
+optimizer step (Diffusion Policy updates its EMA there). Normalisation lives in the policy (it
+receives the cache's `stats`), so batches reach it raw: uint8 images, qpos and actions in joint
+units.
 
 Seeding: `lightning.seed_everything(params.seed, workers=True)` before the policy is built, with
 no per-policy offset. Every policy therefore sees the same train/val split (the data module is
@@ -19,13 +21,22 @@ DDP set `strategy: ddp` and `devices: N` and launch the command under torchrun, 
 Lightning picks up the torchrun environment. Batch size is per process, the checkpoint, metrics
 file and MLflow artifacts are written by rank zero only, and the epoch summary line shows rank
 zero's own averages (the logged epoch metrics are synchronised across ranks).
+
+Resuming: Lightning's ModelCheckpoint keeps `last.ckpt`, the newest state only (weights,
+optimizer, scheduler, loops, the epoch summaries), in `<out stem>.lightning/` beside the policy
+file (`models/<policy>.lightning/`, a persistent DVC output), at every epoch end or every
+`train.checkpoint_every_n_steps` steps, and at the end of the run. `fit` resumes from it
+(`trainer.fit(ckpt_path=...)`) when its hyperparameters (the resume key: policy, its config and
+recipe, seed, batch size, data) and parameter shapes match this run's; otherwise it starts fresh
+and says why. The planned length (epochs, max_steps) is not part of the key: a finished run
+resumed with more epochs trains on.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
-import json
+import math
 import os
 import sys
 import time
@@ -36,13 +47,19 @@ from typing import Any
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import Callback, TQDMProgressBar
+from lightning.pytorch.callbacks import (
+    Callback,
+    LearningRateMonitor,
+    ModelCheckpoint,
+    TQDMProgressBar,
+)
+from lightning.pytorch.utilities.rank_zero import rank_zero_only
 from torch import nn
 
-from corract.config import REPO_ROOT, Params, TrainConfig
-
-# Loss components shown in the per-epoch summary line, in this order (when a policy has them).
-_SUMMARY_ORDER = ("l1", "kl", "mse")
+from corract.callbacks import ClosedLoopEval, EpochSummary
+from corract.config import REPO_ROOT, Params, RecipeConfig, TrainConfig
+from corract.data.atomic import write_json
+from corract.resume import checkpoint_dir, resume_check, resume_key
 
 
 class PolicyModule(L.LightningModule):
@@ -52,13 +69,27 @@ class PolicyModule(L.LightningModule):
         policy: a policy `nn.Module` with `compute_loss(batch) -> dict` (key `loss` plus its
             components), `param_groups(lr, lr_backbone, weight_decay) -> list[dict]` and
             `on_train_step_end()`.
-        train_cfg: optimisation settings (learning rates, weight decay).
+        train_cfg: trainer settings.
+        recipe: the policy's optimisation recipe (default: `RecipeConfig()`).
+        hparams: plain values (JSON-like) saved in every Lightning checkpoint
+            (`save_hyperparameters`); `fit` stores the resume key there.
     """
 
-    def __init__(self, policy: nn.Module, train_cfg: TrainConfig) -> None:
+    def __init__(
+        self,
+        policy: nn.Module,
+        train_cfg: TrainConfig,
+        recipe: RecipeConfig | None = None,
+        hparams: dict[str, Any] | None = None,
+    ) -> None:
         super().__init__()
         self.policy = policy
         self.train_cfg = train_cfg
+        self.recipe = recipe or RecipeConfig()
+        if hparams:
+            # logger=False: pipeline.tracking logs the flattened params itself (MLflow refuses
+            # a param logged twice with another value)
+            self.save_hyperparameters(hparams, logger=False)
         # Sample-weighted sums of each loss entry over the current epoch, per stage; read by
         # EpochSummary. Kept here (not from trainer.callback_metrics) because Lightning reduces
         # the epoch metrics only after the epoch-end hooks have run.
@@ -114,72 +145,35 @@ class PolicyModule(L.LightningModule):
         n = self.epoch_counts[stage]
         return {k: float(s) / n for k, s in self.epoch_sums[stage].items()} if n else {}
 
-    def configure_optimizers(self) -> torch.optim.Optimizer:
-        cfg = self.train_cfg
-        groups = self.policy.param_groups(cfg.lr, cfg.lr_backbone, cfg.weight_decay)
-        return torch.optim.AdamW(groups, lr=cfg.lr, weight_decay=cfg.weight_decay)
-
-
-class EpochSummary(Callback):
-    """Measures training throughput and prints one line per epoch.
-
-    `epoch 3/20 train_loss 0.123 val_loss 0.145 l1 0.100 kl 0.002 12.3 samples/s`
-
-    Throughput counts the training samples of the epoch over the wall time from the epoch's start
-    to its last optimizer step, data loading included and validation excluded; it is logged as
-    `train/samples_per_s` (all ranks together under DDP).
-    """
-
-    def __init__(self) -> None:
-        self.history: list[dict[str, float]] = []
-        self.train_seconds = 0.0
-        self.train_samples = 0
-        self._t0 = 0.0
-        self._t_last = 0.0
-        self._samples = 0
-
-    def on_train_epoch_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        self._t0 = self._t_last = time.perf_counter()
-        self._samples = 0
-
-    def on_train_batch_end(
-        self, trainer: L.Trainer, pl_module: L.LightningModule, outputs: Any, batch: Any, idx: int
-    ) -> None:
-        self._samples += int(batch["qpos"].shape[0]) * trainer.world_size
-        self._t_last = time.perf_counter()
-
-    def on_train_epoch_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
-        assert isinstance(pl_module, PolicyModule)
-        seconds = max(self._t_last - self._t0, 1e-9)
-        rate = self._samples / seconds
-        self.train_seconds += seconds
-        self.train_samples += self._samples
-        pl_module.log("train/samples_per_s", rate, on_epoch=True, rank_zero_only=True)
-        train = pl_module.epoch_means("train")
-        # Validation of this epoch ran before this hook (if it ran at all).
-        val = (
-            pl_module.epoch_means("val")
-            if pl_module.val_done_at_step == trainer.global_step
-            else {}
+    def configure_optimizers(self) -> dict[str, Any]:
+        r = self.recipe
+        groups = self.policy.param_groups(r.lr, r.backbone_lr, r.weight_decay)
+        opt = torch.optim.AdamW(
+            groups, lr=r.lr, betas=tuple(r.betas), eps=r.eps, weight_decay=r.weight_decay
         )
-        row = {"epoch": trainer.current_epoch + 1, "samples_per_s": rate}
-        row.update({f"train_{k}": v for k, v in train.items()})
-        row.update({f"val_{k}": v for k, v in val.items()})
-        self.history.append(row)
-        if trainer.is_global_zero:
-            line = summary_line(row, trainer.max_epochs or 0)
-            bar = trainer.progress_bar_callback
-            bar.print(line) if bar is not None else print(line, flush=True)
+        total = int(self.trainer.estimated_stepping_batches) if r.scheduler == "cosine" else 0
+        # A plain function, not a callable object: LambdaLR then leaves it out of its state, so
+        # a resumed run rebuilds it with its own total (a longer plan stretches the cosine).
+        factor = lr_factor(r, total)
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
 
-def summary_line(row: dict[str, float], max_epochs: int) -> str:
-    """`epoch 3/20 train_loss 0.123 val_loss 0.145 l1 0.1 kl 0.002 12.3 samples/s`."""
-    parts = [f"epoch {int(row['epoch'])}/{max_epochs}", f"train_loss {row['train_loss']:.4g}"]
-    if "val_loss" in row:
-        parts.append(f"val_loss {row['val_loss']:.4g}")
-    parts += [f"{k} {row[f'train_{k}']:.4g}" for k in _SUMMARY_ORDER if f"train_{k}" in row]
-    parts.append(f"{row['samples_per_s']:.1f} samples/s")
-    return " ".join(parts)
+def lr_factor(recipe: RecipeConfig, total_steps: int) -> Any:
+    """step -> the factor on each group's rate: a linear warm-up from 0 over warmup_steps, then 1
+    (constant) or a half cosine to 0 at `total_steps` (diffusers' get_scheduler, as
+    diffusion_policy uses it)."""
+    warmup, kind = recipe.warmup_steps, recipe.scheduler
+
+    def factor(step: int) -> float:
+        if step < warmup:
+            return step / warmup
+        if kind == "constant":
+            return 1.0
+        progress = (step - warmup) / max(1, total_steps - warmup)
+        return max(0.0, 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0))))
+
+    return factor
 
 
 @dataclass
@@ -195,14 +189,6 @@ class FitResult:
 def count_parameters(module: nn.Module) -> int:
     """Trainable parameters: the model's size (DP's EMA copy does not train, so not counted)."""
     return sum(p.numel() for p in module.parameters() if p.requires_grad)
-
-
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON to a temporary sibling and rename it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
 
 
 def make_datamodule(params: Params, pairs_path: Path, prev_cameras: tuple[str, ...] = ()) -> Any:
@@ -246,8 +232,14 @@ def torch_flags_restored() -> Iterator[None]:
 
 
 def make_trainer(
-    cfg: TrainConfig, loggers: list | None, callbacks: list[Callback], progress: bool
+    cfg: TrainConfig,
+    loggers: list | None,
+    callbacks: list[Callback],
+    progress: bool,
+    grad_clip: float = 0.0,
 ) -> L.Trainer:
+    """The Lightning trainer of `cfg`; `grad_clip` (the recipe's max norm, 0: off). Lightning
+    checkpointing is on when `callbacks` holds a ModelCheckpoint (see `fit`)."""
     if progress and not sys.stdout.isatty():
         # Lightning's default (rich) bar draws only when the epoch ends if stdout is a file or a
         # pipe (a DVC stage, nohup): a tqdm bar refreshed every 20 batches shows progress there.
@@ -259,18 +251,25 @@ def make_trainer(
         devices=cfg.devices,
         strategy=cfg.strategy,
         precision=cfg.precision,
-        gradient_clip_val=cfg.grad_clip if cfg.grad_clip > 0 else None,
+        gradient_clip_val=grad_clip if grad_clip > 0 else None,
         limit_val_batches=cfg.limit_val_batches,
         log_every_n_steps=cfg.log_every_n_steps,
         # "warn": deterministic kernels where they exist; ops without one warn instead of failing.
         deterministic="warn" if cfg.deterministic else False,
         logger=loggers or False,
         callbacks=callbacks,
-        enable_checkpointing=False,  # the policy checkpoint is written by `fit` (save_policy)
+        # the policy file is written by `fit` (save_policy); Lightning's own checkpoints (for
+        # resuming) only where a ModelCheckpoint is given
+        enable_checkpointing=any(isinstance(c, ModelCheckpoint) for c in callbacks),
         enable_progress_bar=progress,
         enable_model_summary=progress,
         num_sanity_val_steps=cfg.sanity_val_steps,
     )
+
+
+@rank_zero_only
+def _say(message: str) -> None:
+    print(message, flush=True)
 
 
 def fit(
@@ -284,19 +283,24 @@ def fit(
     loggers: list | None = None,
     progress: bool = True,
     extra: dict[str, Any] | None = None,
+    callbacks: list[Callback] | None = None,
 ) -> FitResult:
     """Train one policy on the frame-pair cache and write its checkpoint and metrics file.
+
+    Resumes from `last.ckpt` in `checkpoint_dir(out)` when it was made with the same resume key
+    (see `resume_key`) and `train.resume` is on; else trains from scratch and says why.
 
     Args:
         params: resolved parameters (profile applied).
         policy_name: a registered policy name.
         pairs_path: the frame-pair cache (default: params.paths.pairs).
         out: checkpoint path (default: <models_dir>/<policy>.ckpt); the metrics JSON goes beside
-            it with the suffix `.json`.
+            it with the suffix `.json`, Lightning's checkpoints in `<stem>.lightning/`.
         epochs, max_steps: override params.train.
         loggers: Lightning loggers (e.g. the MLflow logger from pipeline.tracking).
         progress: show Lightning's progress bar and model summary.
         extra: stored in the checkpoint next to the weights (e.g. git commit, run id).
+        callbacks: further Lightning callbacks.
     """
     from corract.policies import save_policy
     from corract.policies.registry import registered_policies
@@ -308,6 +312,7 @@ def fit(
         cfg = dataclasses.replace(cfg, epochs=epochs)
     if max_steps is not None:
         cfg = dataclasses.replace(cfg, max_steps=max_steps)
+    recipe = cfg.recipe_for(policy_name)
     pairs = Path(pairs_path) if pairs_path is not None else REPO_ROOT / params.paths.pairs
     if not pairs.exists():
         raise FileNotFoundError(f"{pairs}: frame-pair cache not found (run `corract data pairs`)")
@@ -320,11 +325,49 @@ def fit(
     policy = build_policy(params, policy_name, probe.features, probe.stats)
     prev = tuple(getattr(policy, "prev_cameras", ()))
     dm = probe if prev == () else make_datamodule(params, pairs, prev)
-    module = PolicyModule(policy, cfg)
+    key = resume_key(params, policy_name, recipe, probe.features, probe.stats, pairs)
+    hparams = {"resume_key": key, "profile": params.profile}
+    hparams.update(epochs=cfg.epochs, max_steps=cfg.max_steps)
+    module = PolicyModule(policy, cfg, recipe, hparams)
+
+    ckpt_dir = checkpoint_dir(out_path)
+    last = ckpt_dir / "last.ckpt"
+    resume_from: Path | None = None
+    resumed_step = 0
+    if last.exists():
+        step, why = resume_check(last, key, module) if cfg.resume else (None, "train.resume: false")
+        if step is None:
+            _say(f"{policy_name}: not resuming from {last}: {why}; training from scratch")
+        else:
+            resume_from, resumed_step = last, step
+            _say(f"{policy_name}: resuming from {last} at step {step}")
     summary = EpochSummary()
+    every = cfg.checkpoint_every_n_steps
+    # The newest state only, as `last.ckpt`: the "top 1" without a monitor is the latest save.
+    # (save_last=True writes last.ckpt at an epoch end only beside a top-k file, i.e. every
+    # checkpoint twice; with save_top_k=0 it skips epoch ends altogether.)
+    checkpoint = ModelCheckpoint(
+        dirpath=ckpt_dir,
+        filename=last.stem,
+        save_top_k=1,
+        every_n_train_steps=every or None,  # None (and no other trigger): every epoch end
+        enable_version_counter=False,  # overwrite the last.ckpt of a run not resumed
+    )
+    all_callbacks: list[Callback] = [summary, checkpoint, *(callbacks or [])]
+    closed_loop = None
+    if cfg.eval_every_epochs > 0:
+        closed_loop = ClosedLoopEval(
+            params, cfg.eval_every_epochs, cfg.eval_episodes, cfg.eval_scenario
+        )
+        all_callbacks.append(closed_loop)
+    if loggers:  # LearningRateMonitor refuses a trainer without a logger
+        all_callbacks.append(LearningRateMonitor(logging_interval="step"))
     with torch_flags_restored():
-        trainer = make_trainer(cfg, loggers, [summary], progress)
-        trainer.fit(module, datamodule=dm)
+        trainer = make_trainer(cfg, loggers, all_callbacks, progress, recipe.grad_clip)
+        trainer.fit(module, datamodule=dm, ckpt_path=resume_from, weights_only=True)
+        # The finished state too (a step trigger need not fall on the last step): a rerun with
+        # the same plan resumes at its end and only exports, a longer plan trains on.
+        trainer.save_checkpoint(last, weights_only=False)
         has_val = len(getattr(dm, "val_set", None) or ()) > 0
         if has_val and module.val_done_at_step != trainer.global_step:
             # Stopped by max_steps mid-epoch: measure the final weights on the validation split.
@@ -338,17 +381,20 @@ def fit(
         "seed": params.seed,
         "epochs": len(summary.history),  # epochs whose end was reached
         "steps": trainer.global_step,
+        "resumed_from_step": resumed_step,  # 0: trained from scratch
         "params": count_parameters(policy),
         "samples_per_s": summary.train_samples / max(summary.train_seconds, 1e-9),
         "train_samples": summary.train_samples,
-        "wall_s": time.perf_counter() - t_start,
+        "wall_s": time.perf_counter() - t_start,  # this process's share of a resumed run
     }
     metrics.update({k: v for k, v in train_final.items() if k.startswith("train_")})
     metrics.update({f"val_{k}": v for k, v in val_final.items()})
+    if closed_loop is not None and closed_loop.history:
+        metrics["eval_success"] = closed_loop.history[-1][1]  # this process's last evaluation
     policy.eval()
     written: Path | None = None
     if trainer.is_global_zero:
         save_policy(policy, out_path, extra={"metrics": metrics, **(extra or {})})
-        write_json_atomic(out_path.with_suffix(".json"), metrics)
+        write_json(out_path.with_suffix(".json"), metrics, sort_keys=True)
         written = out_path
     return FitResult(policy=policy, checkpoint=written, metrics=metrics, history=summary.history)

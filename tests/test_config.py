@@ -112,3 +112,44 @@ def test_dvc_stage_params_exist_in_params_yaml(raw: dict) -> None:
                     break
                 assert isinstance(node, dict) and part in node, f"dvc.yaml {name}: params {key}"
                 node = node[part]
+
+
+def test_recipes_default_to_the_registered_reference_recipes(raw: dict) -> None:
+    """params.yaml's top-level recipes are the methods' reference recipes registered with each
+    policy (one fact, written in both places for the reader: they must agree), and a params file
+    naming none gets them."""
+    from corract.policies.registry import policy_recipe, registered_policies
+
+    top = resolve({k: v for k, v in raw.items() if k != "profiles"}, profile="smoke")
+    bare = copy.deepcopy(raw)
+    del bare["train"]["recipe"]
+    bare["profiles"]["smoke"]["train"].pop("recipe", None)
+    plain = resolve(bare, profile="smoke")
+    for name in registered_policies():
+        assert top.train.recipe_for(name) == policy_recipe(name), name
+        assert plain.train.recipe_for(name) == policy_recipe(name), name
+
+
+def test_recipe_errors_name_the_key(raw: dict) -> None:
+    bad = copy.deepcopy(raw)
+    bad["train"]["recipe"]["dp"]["warmup"] = 5
+    with pytest.raises(
+        ConfigError, match=r"p.yaml: train.recipe.dp: unknown key\(s\) \['warmup'\]"
+    ):
+        resolve(bad, source="p.yaml")
+    bad = copy.deepcopy(raw)
+    bad["train"]["recipe"]["vla"] = {"lr": 1e-4}
+    with pytest.raises(ConfigError, match=r"train.recipe: unknown polic\(ies\) \['vla'\]"):
+        resolve(bad)
+    bad = copy.deepcopy(raw)
+    bad["train"]["recipe"]["act"]["scheduler"] = "step"
+    with pytest.raises(ConfigError, match=r"train.recipe.act.scheduler: expected one of"):
+        resolve(bad)
+    bad = copy.deepcopy(raw)
+    bad["train"]["recipe"]["act"]["betas"] = [0.9, 1.5]
+    with pytest.raises(ConfigError, match=r"train.recipe.act: betas must be in \[0, 1\)"):
+        resolve(bad)
+    bad = copy.deepcopy(raw)
+    bad["train"]["lr"] = 1e-4  # moved into the recipes
+    with pytest.raises(ConfigError, match=r"train: unknown key\(s\) \['lr'\]"):
+        resolve(bad)

@@ -11,6 +11,7 @@ PAIRS.zarr/
   episode_index (N,), frame_index (N,) int64
   meta/episode_ends (E,) int64
   stats/{qpos,action}_{mean,std}         float32, std clipped >= data.std_min (as ACT)
+  stats/{qpos,action}_{min,max}          float32, per dim (Diffusion Policy's "limits")
   attrs: format, source_store, store_fingerprint, image sizes, correlation_camera, pair_gap,
          chunk_size, fps, cameras, joint_names, scenarios, std_min, ...
 ```
@@ -36,13 +37,21 @@ from tqdm import tqdm
 from corract.config import DataConfig
 from corract.data.atomic import atomic_dir
 from corract.data.ingest import open_store
-from corract.data.zarr_io import FrameWriter, create_frames, open_checked, write_lowdim
+from corract.data.zarr_io import (
+    FrameWriter,
+    StoreFormatError,
+    create_frames,
+    open_checked,
+    write_lowdim,
+)
 
 log = logging.getLogger(__name__)
 
 PAIRS_FORMAT = "corract.pairs"
 PAIRS_VERSION = 1
 STATS_KEYS = ("qpos_mean", "qpos_std", "action_mean", "action_std")
+# Added later: caches built before them lack these (load_stats then leaves them out).
+LIMIT_KEYS = ("qpos_min", "qpos_max", "action_min", "action_max")
 
 
 def pair_indices(episode_ends: np.ndarray, gap: int, chunk_size: int) -> dict[str, np.ndarray]:
@@ -74,12 +83,16 @@ def pair_indices(episode_ends: np.ndarray, gap: int, chunk_size: int) -> dict[st
 
 
 def compute_stats(qpos: np.ndarray, action: np.ndarray, std_min: float) -> dict[str, np.ndarray]:
-    """Mean and std (population, float64 accumulation) of qpos and action; std >= std_min."""
+    """Mean and std (population, float64 accumulation) of qpos and action, std >= std_min (ACT's
+    normaliser), and their raw per-dim min and max (Diffusion Policy's "limits" normaliser; any
+    floor on max - min is the policy's, see `policy.dp.limits_min_range`)."""
     out = {}
     for name, x in (("qpos", qpos), ("action", action)):
         x = np.asarray(x, dtype=np.float64)
         out[f"{name}_mean"] = x.mean(axis=0).astype(np.float32)
         out[f"{name}_std"] = np.clip(x.std(axis=0), std_min, None).astype(np.float32)
+        out[f"{name}_min"] = x.min(axis=0).astype(np.float32)
+        out[f"{name}_max"] = x.max(axis=0).astype(np.float32)
     return out
 
 
@@ -174,6 +187,18 @@ def open_pairs(path: str | os.PathLike) -> zarr.Group:
 
 
 def load_stats(pairs_path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """Normalisation statistics stored with a pair cache: qpos/action mean and std (float32)."""
+    """Normalisation statistics stored with a pair cache (float32): qpos/action mean and std, and
+    min and max where the cache has them.
+
+    A cache built before min/max were stored has only mean and std: it still loads (ACT and
+    corract need nothing else); Diffusion Policy then refuses it with an error saying to rebuild it
+    (`corract data pairs`). A cache without mean or std is not a pair cache: a clear error.
+    """
     group = open_pairs(pairs_path)
-    return {key: group[f"stats/{key}"][:] for key in STATS_KEYS}
+    missing = [key for key in STATS_KEYS if f"stats/{key}" not in group]
+    if missing:
+        raise StoreFormatError(
+            f"{pairs_path}: stats: missing {missing}; rebuild it with `corract data pairs`"
+        )
+    keys = STATS_KEYS + tuple(k for k in LIMIT_KEYS if f"stats/{k}" in group)
+    return {key: group[f"stats/{key}"][:] for key in keys}

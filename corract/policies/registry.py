@@ -1,7 +1,9 @@
 """Explicit policy registry: name -> (config class, policy class).
 
-Each policy folder registers itself with `@register_policy("name", ConfigClass)` on its policy
-class. `corract.policies` imports every policy folder, so importing it fills the registry.
+Each policy folder registers itself with `@register_policy("name", ConfigClass, RECIPE)` on its
+policy class, RECIPE being its method's reference optimisation recipe (`train.recipe.<name>` in
+params.yaml overrides it). `corract.policies` imports every policy folder, so importing it fills
+the registry.
 """
 
 from __future__ import annotations
@@ -16,16 +18,17 @@ class PolicyEntry:
     name: str
     config_cls: type
     policy_cls: type
+    recipe: Any  # corract.config.RecipeConfig
 
 
 POLICIES: dict[str, PolicyEntry] = {}
 
 
-def register_policy(name: str, config_cls: type) -> Callable[[type], type]:
+def register_policy(name: str, config_cls: type, recipe: Any) -> Callable[[type], type]:
     def wrap(policy_cls: type) -> type:
         if name in POLICIES:
             raise ValueError(f"policy {name!r} registered twice")
-        POLICIES[name] = PolicyEntry(name, config_cls, policy_cls)
+        POLICIES[name] = PolicyEntry(name, config_cls, policy_cls, recipe)
         return policy_cls
 
     return wrap
@@ -47,3 +50,8 @@ def registered_policies() -> list[str]:
 
 def policy_config_cls(name: str) -> Any:
     return get_policy_entry(name).config_cls
+
+
+def policy_recipe(name: str) -> Any:
+    """The registered reference recipe (a `corract.config.RecipeConfig`) of policy `name`."""
+    return get_policy_entry(name).recipe

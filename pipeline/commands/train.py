@@ -3,7 +3,9 @@
 `corract train run --policy P` trains one policy on the frame-pair cache and writes
 `models/<P>.ckpt` (weights-only loadable, `corract.policies.load_policy`) and `models/<P>.json`
 (final losses, samples/s, epochs, steps, parameter count, wall time), tracking the run in MLflow
-(`pipeline.tracking`). Every default comes from params.yaml and the chosen profile.
+(`pipeline.tracking`). Every default comes from params.yaml and the chosen profile. Lightning's
+`last.ckpt` goes to `models/<P>.lightning/`; a rerun made with the same configuration resumes
+from it, otherwise it trains from scratch and prints why (`corract.train.fit`).
 
 Multi-GPU: set `train.accelerator: gpu`, `train.devices: N`, `train.strategy: ddp` in params and
 launch under torchrun: `torchrun --nproc_per_node N -m pipeline.cli train run --policy P`.

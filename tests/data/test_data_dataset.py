@@ -83,7 +83,7 @@ def test_datamodule(pairs: Path, lengths: tuple[int, ...]) -> None:
         "correlation_camera": "global_front",
         "fps": 10.0,
     }
-    assert sorted(dm.stats) == ["action_mean", "action_std", "qpos_mean", "qpos_std"]
+    assert {"action_mean", "action_std", "qpos_min", "action_max"} <= set(dm.stats)
     dm.setup("fit")
     assert dm.cache.in_memory  # tiny cache: 'auto' loads it
     train_eps = set(dm.train_set.cache.low["episode_index"][dm.train_set.indices].tolist())

@@ -45,8 +45,13 @@ def test_cache_contents(episodes: list[Path], tmp_path: Path) -> None:
     assert cache["chunk_index"].shape == (n, 5) and cache["chunk_is_pad"].dtype == bool
     qpos, action = store["data/qpos"][:], store["data/action"][:]
     stats = load_stats(tmp_path / "p.zarr")
-    assert sorted(stats) == ["action_mean", "action_std", "qpos_mean", "qpos_std"]
+    assert sorted(stats) == [
+        "action_max", "action_mean", "action_min", "action_std",
+        "qpos_max", "qpos_mean", "qpos_min", "qpos_std",
+    ]  # fmt: skip
     np.testing.assert_allclose(stats["qpos_mean"], qpos.mean(0), rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(stats["action_min"], action.min(0))
+    np.testing.assert_array_equal(stats["qpos_max"], qpos.max(0))
     np.testing.assert_allclose(stats["action_std"], np.maximum(action.std(0), 0.05), rtol=1e-5)
     assert stats["qpos_std"].min() >= 0.05 and stats["qpos_std"].dtype == np.float32
     attrs = dict(cache.attrs)
@@ -73,3 +78,19 @@ def test_missing_correlation_camera_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="correlation camera 'global_front'"):
         build_pairs(store, tmp_path / "p.zarr", DataConfig(), progress=False)
     assert not (tmp_path / "p.zarr").exists()
+
+
+def test_load_stats_reads_a_cache_without_limits(episodes: list[Path], tmp_path: Path) -> None:
+    """A cache built before min/max were stored still loads (mean/std only); one without mean or
+    std is refused with the fix."""
+    import shutil
+
+    store_path = ingest([episodes[0].parent], tmp_path / "s.zarr", progress=False)
+    cfg = DataConfig(image_height=16, image_width=20, chunk_size=5)
+    pairs = build_pairs(store_path, tmp_path / "p.zarr", cfg, progress=False)
+    for key in ("qpos_min", "qpos_max", "action_min", "action_max"):
+        shutil.rmtree(pairs / "stats" / key)
+    assert sorted(load_stats(pairs)) == ["action_mean", "action_std", "qpos_mean", "qpos_std"]
+    shutil.rmtree(pairs / "stats" / "qpos_std")
+    with pytest.raises(ValueError, match=r"stats: missing \['qpos_std'\].*corract data pairs"):
+        load_stats(pairs)

@@ -131,6 +131,10 @@ def test_checkpoint_round_trip(name: str, tmp_path, smoke_features, make_batch) 
         "qpos_std": [2.0] * 7,
         "action_mean": [0.2] * 7,
         "action_std": [3.0] * 7,
+        "qpos_min": [-1.0] * 7,
+        "qpos_max": [2.0] * 7,
+        "action_min": [-3.0] * 7,
+        "action_max": [4.0] * 7,
     }
     p = load_params(profile="smoke")
     policy = make_policy(name, p.policy_config(name), f, stats, p.inference)

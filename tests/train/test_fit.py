@@ -105,13 +105,15 @@ def test_cli_run_is_tracked_and_reproduces_the_seeded_fit(
     p = run.data.params
     assert p["policy_name"] == "act" and p["profile"] == "smoke" and p["seed"] == "0"
     assert p["policy.d_model"] == str(smoke_params.policy_config("act").d_model)
-    assert p["train.lr"] == str(smoke_params.train.lr)
+    assert p["train.recipe.act.lr"] == str(smoke_params.train.recipe_for("act").lr)
     assert p["data.chunk_size"] == str(smoke_params.data.chunk_size)
     assert "git_commit" in p
     got = run.data.metrics
     for key in ("train/loss_step", "train/l1_step", "train/kl_step", "val/loss", "val/l1"):
         assert key in got, key
     assert got["final/val_loss"] == pytest.approx(metrics["val_loss"])
+    lr_keys = sorted(k for k in got if k.startswith("lr-"))  # LearningRateMonitor, per group
+    assert len(lr_keys) == 2 and all(k.endswith(("/main", "/backbone")) for k in lr_keys), got
     assert got["final/samples_per_s"] > 0
     artifacts = {a.path for a in client.list_artifacts(run.info.run_id)}
     assert {"act.ckpt", "act.json"} <= artifacts

@@ -8,6 +8,7 @@ in test_fit.py.
 
 from __future__ import annotations
 
+import math
 import re
 import sys
 
@@ -18,8 +19,9 @@ from lightning.pytorch.callbacks import TQDMProgressBar
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
-from corract.config import TrainConfig
-from corract.train import EpochSummary, PolicyModule, make_trainer, summary_line
+from corract.callbacks import EpochSummary, summary_line
+from corract.config import RecipeConfig, TrainConfig
+from corract.train import PolicyModule, lr_factor, make_trainer
 
 D, K, H, W = 7, 4, 16, 16
 
@@ -83,26 +85,63 @@ class _DoublePolicy(nn.Module):
         self.steps_ended += 1
 
 
-def _train(cfg: TrainConfig, seed: int = 0) -> tuple[PolicyModule, EpochSummary, L.Trainer]:
+FAST = RecipeConfig(lr=1e-2)
+
+
+def _train(
+    cfg: TrainConfig, seed: int = 0, recipe: RecipeConfig = FAST, callbacks: tuple = ()
+) -> tuple[PolicyModule, EpochSummary, L.Trainer]:
     L.seed_everything(seed, verbose=False)
-    module = PolicyModule(_DoublePolicy(), cfg)
+    module = PolicyModule(_DoublePolicy(), cfg, recipe)
     summary = EpochSummary()
-    trainer = make_trainer(cfg, None, [summary], progress=True)
+    trainer = make_trainer(cfg, None, [summary, *callbacks], progress=True)
     trainer.fit(module, datamodule=_Data())
     return module, summary, trainer
 
 
 def test_optimizer_uses_policy_groups_with_backbone_lr() -> None:
-    cfg = TrainConfig(lr=3e-3, lr_backbone=1e-4, weight_decay=0.05)
-    module = PolicyModule(_DoublePolicy(), cfg)
-    opt = module.configure_optimizers()
+    recipe = RecipeConfig(lr=3e-3, lr_backbone=1e-4, weight_decay=0.05, betas=(0.95, 0.99))
+    module = PolicyModule(_DoublePolicy(), TrainConfig(), recipe)
+    opt = module.configure_optimizers()["optimizer"]
     assert isinstance(opt, torch.optim.AdamW)
     assert [g["lr"] for g in opt.param_groups] == [3e-3, 1e-4]
     assert all(g["weight_decay"] == 0.05 for g in opt.param_groups)
+    assert all(g["betas"] == (0.95, 0.99) and g["eps"] == 1e-8 for g in opt.param_groups)
+
+
+class _RecordLR(L.Callback):
+    """The rate of every group at each optimizer step (before it)."""
+
+    def __init__(self) -> None:
+        self.lrs: list[list[float]] = []
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        self.lrs.append([g["lr"] for g in trainer.optimizers[0].param_groups])
+
+
+@pytest.mark.parametrize("scheduler", ["cosine", "constant"])
+def test_schedule_warms_up_then_follows_the_recipe(scheduler: str) -> None:
+    """2 warm-up steps from 0, then a half cosine to 0 at the run's last step (or constant),
+    per step, on every group's own rate."""
+    recipe = RecipeConfig(lr=1e-2, lr_backbone=1e-3, scheduler=scheduler, warmup_steps=2)
+    record = _RecordLR()
+    cfg = TrainConfig(epochs=3, sanity_val_steps=0)  # 3 steps an epoch: 9 steps
+    _train(cfg, recipe=recipe, callbacks=(record,))
+    assert len(record.lrs) == 9
+    want = [0.0, 0.5] + [
+        0.5 * (1 + math.cos(math.pi * (s - 2) / 7)) if scheduler == "cosine" else 1.0
+        for s in range(2, 9)
+    ]
+    for got, w in zip(record.lrs, want, strict=True):
+        assert got == pytest.approx([1e-2 * w, 1e-3 * w], abs=1e-12)
+    assert [lr_factor(recipe, 9)(s) for s in range(9)] == pytest.approx(want)
+    if scheduler == "cosine":
+        assert lr_factor(recipe, 9)(9) == pytest.approx(0.0, abs=1e-12)
+        assert lr_factor(recipe, 9)(20) == 0.0  # past the plan: stays at 0
 
 
 def test_fit_logs_components_summary_line_and_ema_hook(capsys: pytest.CaptureFixture) -> None:
-    cfg = TrainConfig(epochs=2, lr=1e-2, sanity_val_steps=0, log_every_n_steps=1)
+    cfg = TrainConfig(epochs=2, sanity_val_steps=0, log_every_n_steps=1)
     module, summary, trainer = _train(cfg)
     assert trainer.global_step == 6  # 24 samples / 8 per batch x 2 epochs
     assert module.policy.steps_ended == 6  # the EMA hook ran after every optimizer step
@@ -134,11 +173,11 @@ class _RecordClipped(PolicyModule):
 
 
 def test_gradient_clipping_uses_grad_clip() -> None:
-    cfg = TrainConfig(epochs=1, grad_clip=1e-3, sanity_val_steps=0, max_steps=2)
+    cfg = TrainConfig(epochs=1, sanity_val_steps=0, max_steps=2)
     L.seed_everything(0, verbose=False)
-    module = _RecordClipped(_DoublePolicy(), cfg)
+    module = _RecordClipped(_DoublePolicy(), cfg, RecipeConfig(grad_clip=1e-3))
     module.norms = []
-    make_trainer(cfg, None, [], progress=False).fit(module, datamodule=_Data())
+    make_trainer(cfg, None, [], progress=False, grad_clip=1e-3).fit(module, datamodule=_Data())
     assert len(module.norms) == 2
     assert all(n <= 1e-3 * (1 + 1e-4) for n in module.norms)
 
@@ -169,9 +208,68 @@ def test_summary_line_format() -> None:
 
 
 def test_seeded_module_runs_are_reproducible() -> None:
-    cfg = TrainConfig(epochs=1, lr=1e-2, sanity_val_steps=0)
+    cfg = TrainConfig(epochs=1, sanity_val_steps=0)
     a = _train(cfg, seed=5)[1].history[-1]
     b = _train(cfg, seed=5)[1].history[-1]
     c = _train(cfg, seed=6)[1].history[-1]
     assert a["train_loss"] == b["train_loss"] and a["val_loss"] == b["val_loss"]
     assert a["train_loss"] != c["train_loss"]
+
+
+@pytest.mark.parametrize("profile", ["cpu", "paper"])
+@pytest.mark.parametrize("name", ["act", "corract", "dp"])
+def test_each_policy_optimizer_follows_its_recipe(name: str, profile: str, monkeypatch) -> None:
+    """The real policies (smoke sizes) with the recipes params give them: the rate of each group,
+    betas, eps, weight decay and the schedule."""
+    from types import SimpleNamespace
+
+    from corract.config import load_params
+    from corract.policies import PolicyFeatures, make_policy
+
+    params, smoke = load_params(profile=profile), load_params(profile="smoke")
+    recipe = params.train.recipe_for(name)
+    f = PolicyFeatures(
+        cameras=smoke.sim.cameras,
+        image_height=48,
+        image_width=64,
+        state_dim=7,
+        action_dim=7,
+        chunk_size=smoke.data.chunk_size,
+        correlation_camera=smoke.data.correlation_camera,
+        fps=10.0,
+    )
+    policy = make_policy(name, smoke.policy_config(name), f, None)
+    module = PolicyModule(policy, params.train, recipe)
+    monkeypatch.setattr(PolicyModule, "trainer", SimpleNamespace(estimated_stepping_batches=3000))
+    conf = module.configure_optimizers()
+    opt, sched = conf["optimizer"], conf["lr_scheduler"]["scheduler"]
+    assert conf["lr_scheduler"]["interval"] == "step"
+    assert {g["name"]: g["lr"] for g in opt.param_groups} == pytest.approx(
+        {"main": recipe.lr * lr_factor(recipe, 3000)(0), "backbone": 0.0}
+        if recipe.warmup_steps
+        else {"main": recipe.lr, "backbone": recipe.backbone_lr}
+    )
+    assert {g["name"]: g["initial_lr"] for g in opt.param_groups} == {
+        "main": recipe.lr,
+        "backbone": recipe.backbone_lr,
+    }
+    for g in opt.param_groups:
+        assert g["betas"] == tuple(recipe.betas) and g["eps"] == recipe.eps
+        assert g["weight_decay"] == recipe.weight_decay
+    for _ in range(600):
+        opt.step()
+        sched.step()
+    factor = lr_factor(recipe, 3000)(600)
+    assert [g["lr"] for g in opt.param_groups] == pytest.approx(
+        [g["initial_lr"] * factor for g in opt.param_groups]
+    )
+    if name == "dp":  # diffusion_policy: 1e-4 on all weights, cosine after 500 warm-up steps
+        assert (recipe.lr, recipe.backbone_lr, recipe.betas) == (1e-4, 1e-4, (0.95, 0.999))
+        assert (recipe.weight_decay, recipe.scheduler) == (1e-6, "cosine")
+        assert recipe.warmup_steps == (500 if profile == "paper" else 100)  # cpu: params.yaml
+        assert 0 < factor < 1
+    elif profile == "paper":  # ACT's own recipe
+        assert (recipe.lr, recipe.backbone_lr, recipe.weight_decay) == (1e-5, 1e-5, 1e-4)
+        assert recipe.scheduler == "constant" and factor == 1.0
+    else:  # the cpu profile's departures (params.yaml): 1e-4 everywhere, clip 10
+        assert (recipe.lr, recipe.backbone_lr, recipe.grad_clip) == (1e-4, 1e-4, 10.0)

@@ -6,6 +6,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from corract.config import RecipeConfig
+
+# ACT's recipe (tonyzhaozh/act imitate_episodes.py / detr main.py): AdamW lr 1e-5, backbone 1e-5,
+# weight decay 1e-4 on every weight, torch's default betas and eps, a constant rate, no gradient
+# clipping. Its backbone rate fine-tunes ImageNet weights; here it equals the main rate anyway.
+ACT_RECIPE = RecipeConfig(lr=1e-5, lr_backbone=1e-5, weight_decay=1e-4, scheduler="constant")
+
 
 @dataclass(frozen=True)
 class ACTConfig:

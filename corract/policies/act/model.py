@@ -18,14 +18,14 @@ from torch import Tensor, nn
 from corract.config import InferenceConfig
 from corract.nn.resnet import ResNetBackbone
 from corract.nn.transformer import Decoder, Encoder, sine_1d, sine_2d
-from corract.policies.act.config import ACTConfig
+from corract.policies.act.config import ACT_RECIPE, ACTConfig
 from corract.policies.base import Policy, PolicyFeatures
 from corract.policies.registry import register_policy
 
 Feats = dict[str, Tensor]
 
 
-@register_policy("act", ACTConfig)
+@register_policy("act", ACTConfig, ACT_RECIPE)
 class ACTPolicy(Policy):
     name = "act"
 

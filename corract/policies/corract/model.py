@@ -18,13 +18,14 @@ from torch import Tensor, nn
 
 from corract.config import InferenceConfig
 from corract.nn.correlation import CorrelationNet
+from corract.policies.act.config import ACT_RECIPE
 from corract.policies.act.model import ACTPolicy, Feats
 from corract.policies.base import PolicyFeatures
 from corract.policies.corract.config import CorrACTConfig
 from corract.policies.registry import register_policy
 
 
-@register_policy("corract", CorrACTConfig)
+@register_policy("corract", CorrACTConfig, ACT_RECIPE)  # ACT's recipe
 class CorrACTPolicy(ACTPolicy):
     name = "corract"
 

@@ -5,6 +5,21 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from corract.config import RecipeConfig
+
+# diffusion_policy's recipe (config/train_diffusion_unet_hybrid_workspace.yaml): AdamW lr 1e-4 for
+# all weights (the encoder included), betas (0.95, 0.999), eps 1e-8, weight decay 1e-6, cosine
+# schedule after 500 linear warm-up steps, no gradient clipping.
+DP_RECIPE = RecipeConfig(
+    lr=1e-4,
+    lr_backbone=None,
+    betas=(0.95, 0.999),
+    eps=1e-8,
+    weight_decay=1e-6,
+    scheduler="cosine",
+    warmup_steps=500,
+)
+
 
 @dataclass(frozen=True)
 class DPConfig:
@@ -23,6 +38,19 @@ class DPConfig:
     backbone_layers: int = 4
     backbone_norm: Literal["batch", "group"] = "group"
     backbone_weights: str | None = None
+    # Random crop of every image to crop_ratio of its height and width at training, the centre
+    # crop at inference (diffusion_policy's CropRandomizer: 76 of 84 in its robomimic tasks,
+    # 0.9). 1.0: no crop. Part of the policy (saved with it), since inference crops too.
+    crop_ratio: float = 0.9
+    # qpos and action normalisation. "limits" (diffusion_policy's): each dim's [min, max] over the
+    # pair cache -> [-1, 1], so clip_sample's [-1, 1] is the data's range. "mean_std" (ACT's):
+    # then clip_sample clamps every action to within clip_sample_range std of the mean.
+    normalization: Literal["limits", "mean_std"] = "limits"
+    # Floor on max - min per dim ("limits"): a constant dim (e.g. a joint that never moved) maps
+    # to 0 and +-limits_min_range / 2 around it to +-1, instead of dividing by ~0.
+    # diffusion_policy leaves dims with a range below 1e-4 unscaled; 0.02 is ACT's std floor
+    # (data.std_min, 0.01) as a half-range, in joint units (rad).
+    limits_min_range: float = 0.02
     # noise scheduler (own implementation, corract/nn/schedulers.py)
     num_train_timesteps: int = 100
     num_inference_steps: int = 100
@@ -66,5 +94,9 @@ class DPConfig:
             raise ValueError("num_train_timesteps must be positive")
         if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
             raise ValueError("num_inference_steps must be in 1..num_train_timesteps")
+        if not 0.0 < self.crop_ratio <= 1.0:
+            raise ValueError("crop_ratio must be in (0, 1] (1: no crop)")
+        if self.limits_min_range <= 0:
+            raise ValueError("limits_min_range must be positive")
         if not 0.0 <= self.ema_min_decay <= self.ema_max_decay < 1.0:
             raise ValueError("need 0 <= ema_min_decay <= ema_max_decay < 1")

@@ -10,6 +10,12 @@ before predicting again (no temporal aggregation, as in diffusion_policy).
 
 EMA: diffusion_policy's EMAModel power schedule, decay = 1 - (1 + step / inv_gamma) ^ -power,
 clamped to [min_decay, max_decay] (0 at the first step, i.e. a copy).
+
+Normalisation (`normalization: limits`, diffusion_policy's `get_normalizer(mode='limits')`): qpos
+and actions are mapped from each dim's [min, max] over the pair cache to [-1, 1], so the
+sampler's clip_sample ([-1, 1]) bounds actions by the demonstrations' range. (Mean/std with the
+same clip would clamp every action to within one std of the mean.) Images: a random crop to
+`crop_ratio` of the frame at training, the centre crop at inference (CropRandomizer).
 """
 
 from __future__ import annotations
@@ -24,8 +30,8 @@ from corract.config import InferenceConfig
 from corract.nn.resnet import ResNetBackbone
 from corract.nn.schedulers import NoiseScheduler
 from corract.nn.unet1d import ConditionalUnet1D
-from corract.policies.base import Policy, PolicyFeatures
-from corract.policies.dp.config import DPConfig
+from corract.policies.base import STAT_KEYS, Policy, PolicyFeatures, _stat
+from corract.policies.dp.config import DP_RECIPE, DPConfig
 from corract.policies.registry import register_policy
 
 
@@ -48,6 +54,53 @@ class SpatialSoftmax(nn.Module):
         return (heat @ self.grid).view(b, -1)  # (B, K, 2) -> (B, 2K)
 
 
+LIMIT_KEYS = ("qpos_min", "qpos_max", "action_min", "action_max")
+
+
+def _limit(stats: dict[str, Any] | None, key: str, dim: int, default: float) -> Tensor:
+    if stats is not None and key not in stats:
+        raise ValueError(
+            f"stats: missing {key!r}: policy dp with normalization 'limits' needs the min and max "
+            "of qpos and action; a pair cache (or a DP policy file) from before they were stored "
+            "has only mean and std: rebuild the cache with `corract data pairs` (and retrain)"
+        )
+    return _stat(stats, key, dim, default)
+
+
+def limits_affine(lo: Tensor, hi: Tensor, min_range: float) -> tuple[Tensor, Tensor]:
+    """(centre, half range) of the map [lo, hi] -> [-1, 1]; the range is floored at min_range."""
+    return (hi + lo) / 2, (hi - lo).clamp(min=min_range) / 2
+
+
+def crop_size(c: DPConfig, f: PolicyFeatures) -> tuple[int, int]:
+    """The (height, width) the encoder sees: crop_ratio of the frame, rounded."""
+    return (
+        max(1, round(f.image_height * c.crop_ratio)),
+        max(1, round(f.image_width * c.crop_ratio)),
+    )
+
+
+def crop_images(x: Tensor, height: int, width: int, random: bool) -> Tensor:
+    """(B, C, H, W) -> (B, C, height, width): an independent random crop per image, or the centre.
+
+    As diffusion_policy's CropRandomizer: every image of the flattened batch (each sample, each
+    observation step) draws its own offset; the same crop size at inference, centred.
+    """
+    b, _, h, w = x.shape
+    if (height, width) == (h, w):
+        return x
+    if not random:
+        top, left = (h - height) // 2, (w - width) // 2
+        return x[:, :, top : top + height, left : left + width]
+    dev = x.device
+    rows = torch.randint(0, h - height + 1, (b, 1), device=dev) + torch.arange(height, device=dev)
+    cols = torch.randint(0, w - width + 1, (b, 1), device=dev) + torch.arange(width, device=dev)
+    bi = torch.arange(b, device=dev)[:, None, None]  # (B, 1, 1)
+    # advanced indices (B, height, 1), (B, 1, width) on (B, H, W, C) -> (B, height, width, C)
+    out = x.permute(0, 2, 3, 1)[bi, rows[:, :, None], cols[:, None, :]]
+    return out.permute(0, 3, 1, 2)  # (B, C, height, width)
+
+
 class DPNet(nn.Module):
     """The trainable networks (observation encoder + U-Net); EMA keeps a copy of this."""
 
@@ -61,7 +114,7 @@ class DPNet(nn.Module):
             }
         )
         bb = self.backbones[f.cameras[0]]
-        h, w = bb.output_hw(f.image_height, f.image_width)
+        h, w = bb.output_hw(*crop_size(c, f))
         feat = 2 * c.n_keypoints
         self.pools = nn.ModuleDict()
         for cam in f.cameras:
@@ -90,7 +143,7 @@ class DPNet(nn.Module):
         return torch.cat((*feats, qpos), dim=-1).flatten(1)  # (B, n_obs * obs_dim)
 
 
-@register_policy("dp", DPConfig)
+@register_policy("dp", DPConfig, DP_RECIPE)
 class DiffusionPolicy(Policy):
     name = "dp"
 
@@ -103,6 +156,21 @@ class DiffusionPolicy(Policy):
     ) -> None:
         super().__init__(config, features, stats, inference)
         c = config
+        f = self.features
+        self.limits = c.normalization == "limits"
+        if self.limits:
+            self.register_buffer("qpos_min", _limit(stats, "qpos_min", f.state_dim, -1.0))
+            self.register_buffer("qpos_max", _limit(stats, "qpos_max", f.state_dim, 1.0))
+            self.register_buffer("action_min", _limit(stats, "action_min", f.action_dim, -1.0))
+            self.register_buffer("action_max", _limit(stats, "action_max", f.action_dim, 1.0))
+            bad = [
+                k
+                for k in ("qpos", "action")
+                if bool((self.get_buffer(f"{k}_min") > self.get_buffer(f"{k}_max")).any())
+            ]
+            if bad:
+                raise ValueError(f"stats: {bad}: min exceeds max")
+        self.crop_hw = crop_size(c, f)
         if c.horizon > self.features.chunk_size:
             raise ValueError(
                 f"policy.dp.horizon ({c.horizon}) exceeds the chunk size served by the data "
@@ -123,6 +191,33 @@ class DiffusionPolicy(Policy):
             c.beta_end,
         )
         self.scheduler.set_timesteps(c.num_inference_steps)
+
+    # ----- normalisation: limits ([min, max] -> [-1, 1]) or the base class's mean/std --------
+    def stats(self) -> dict[str, list[float]]:
+        keys = STAT_KEYS + (LIMIT_KEYS if self.limits else ())
+        return {k: self.get_buffer(k).tolist() for k in keys}
+
+    def _affine(self, key: str) -> tuple[Tensor, Tensor]:
+        lo, hi = self.get_buffer(f"{key}_min"), self.get_buffer(f"{key}_max")
+        return limits_affine(lo, hi, self.config.limits_min_range)
+
+    def norm_qpos(self, q: Tensor) -> Tensor:
+        if not self.limits:
+            return super().norm_qpos(q)
+        centre, half = self._affine("qpos")
+        return (q - centre) / half
+
+    def norm_action(self, a: Tensor) -> Tensor:
+        if not self.limits:
+            return super().norm_action(a)
+        centre, half = self._affine("action")
+        return (a - centre) / half
+
+    def unnorm_action(self, a: Tensor) -> Tensor:
+        if not self.limits:
+            return super().unnorm_action(a)
+        centre, half = self._affine("action")
+        return a * half + centre
 
     @property
     def prev_cameras(self) -> tuple[str, ...]:
@@ -149,7 +244,11 @@ class DiffusionPolicy(Policy):
         else:
             imgs = {c: obs["images"][c] for c in cams}
             qpos = obs["qpos"][:, None]  # (B, 1, D)
-        imgs = {c: self.norm_image(v) for c, v in imgs.items()}
+        # random crops while training, the centre crop otherwise (validation, inference)
+        imgs = {
+            c: self.norm_image(crop_images(v, *self.crop_hw, self.training))
+            for c, v in imgs.items()
+        }
         return net.encode(imgs, self.norm_qpos(qpos))
 
     def compute_loss(self, batch: dict[str, Any]) -> dict[str, Tensor]:

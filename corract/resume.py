@@ -1,0 +1,82 @@
+"""Resuming a killed training run: where Lightning's checkpoint lives, and whether it fits.
+
+A run resumes from `last.ckpt` only when the checkpoint's resume key (the policy, its config and
+recipe, seed, batch size, precision, split and data) and its parameter shapes equal this run's
+(see `corract.train.fit`); otherwise training starts fresh and says why.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from corract.config import Params, RecipeConfig
+
+
+def checkpoint_dir(out: Path) -> Path:
+    """Lightning's checkpoints of the run writing policy file `out`: `models/act.ckpt` ->
+    `models/act.lightning/` (last.ckpt there)."""
+    return out.with_name(f"{out.stem}.lightning")
+
+
+def resume_key(
+    params: Params, policy_name: str, recipe: RecipeConfig, features: dict, stats: dict, pairs: Path
+) -> dict[str, Any]:
+    """What a checkpoint must have been made with for a run to resume from it: the policy, its
+    config and recipe, seed, batch size, precision, the split and the data (features, stats, the
+    store's fingerprint). Not the planned length (epochs, max_steps): a run may be extended.
+
+    Plain JSON values (tuples as lists), as they come back from a checkpoint.
+    """
+    from corract.data.pairs import open_pairs
+
+    attrs = dict(open_pairs(pairs).attrs)
+    key = {
+        "policy": policy_name,
+        "policy_config": dataclasses.asdict(params.policy_config(policy_name)),
+        "recipe": dataclasses.asdict(recipe),
+        "seed": params.seed,
+        "batch_size": params.train.batch_size,
+        "precision": params.train.precision,
+        "val_fraction": params.data.val_fraction,
+        "features": dict(features),
+        "stats": {k: [float(x) for x in v] for k, v in sorted(stats.items())},
+        "data": {k: attrs.get(k) for k in ("store_fingerprint", "n_frames", "n_episodes")},
+    }
+    return json.loads(json.dumps(key))
+
+
+def _differences(a: Any, b: Any, prefix: str = "") -> list[str]:
+    """Dotted keys where two nested mappings differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out: list[str] = []
+        for k in sorted(set(a) | set(b), key=str):
+            out += _differences(a.get(k), b.get(k), f"{prefix}.{k}" if prefix else str(k))
+        return out
+    return [] if a == b else [prefix or "(all)"]
+
+
+def resume_check(last: Path, key: dict[str, Any], module: nn.Module) -> tuple[int | None, str]:
+    """(the checkpoint's global step, "") when `last` can be resumed by this run, else (None, why).
+
+    Loaded with weights_only=True (Lightning checkpoints of `fit` hold tensors and plain values
+    only); a file cut short by a kill while it was written is reported, not raised.
+    """
+    try:
+        ckpt = torch.load(last, map_location="cpu", weights_only=True)
+    except Exception as err:
+        return None, f"unreadable ({type(err).__name__}: {str(err)[:200]})"
+    saved = (ckpt.get("hyper_parameters") or {}).get("resume_key")
+    if saved != key:
+        diff = _differences(saved, key) if isinstance(saved, dict) else ["(no resume key)"]
+        more = f" and {len(diff) - 5} more" if len(diff) > 5 else ""
+        return None, f"made with another configuration ({', '.join(diff[:5])}{more} differ)"
+    shapes = lambda sd: {k: tuple(v.shape) for k, v in sd.items()}
+    if shapes(ckpt.get("state_dict") or {}) != shapes(module.state_dict()):
+        return None, "its parameters do not fit this model (the model's code changed)"
+    return int(ckpt.get("global_step", 0)), ""

@@ -157,7 +157,10 @@ stages:
       - corract/spacecraft.py
       - corract/policies
       - corract/nn
+      - corract/config.py
+      - corract/data/atomic.py
       - pipeline/commands/eval.py
+      - pipeline/tracking.py
     params:
       - eval
       - sim

@@ -27,15 +27,16 @@ Simplifications, and why:
   costs about 30 us.
 - Masses and inertias are solid boxes (see `assets/make_urdf.py`).
 
-Grasp: `grasped` follows the rule of `sim.grasp` (each pad on a side face of the same fin, the
-normals opposed, the fin between the pads, the opening blocked at the fin's width, a minimum
-squeeze per pad). With `SimConfig.grasp_constraint` (default on), a fixed constraint, force-limited
-to what the two pads' friction can hold at their measured squeeze (`weld_force`, updated every
-step), forms between gripper and fin only when the rule holds, and dissolves as soon as the
-gripper is commanded open or the rule has failed for more than `GraspRule.release_ticks` ticks
-(tests/sim/test_grasp.py). Why the weld: a pure friction grasp on the compliant stage jitters at
-2-3 mm/s along the closing direction in PyBullet, so the target would never read as at rest
-(1 mm/s); with the constraint a held target settles below 0.01 mm/s.
+Grasp (`sim.weld`, a mixin of Platform): `grasped` follows the rule of `sim.grasp` (each pad
+on a side face of the same fin, the normals opposed, the fin between the pads, the opening
+blocked at the fin's width, a minimum squeeze per pad). With `SimConfig.grasp_constraint`
+(default on), a fixed constraint, force-limited to what the two pads' friction can hold at their
+measured squeeze (`weld_force`, updated every step), forms between gripper and fin only when the
+rule holds, and dissolves as soon as the gripper is commanded open or the rule has failed for
+more than `GraspRule.release_ticks` ticks (tests/sim/test_grasp.py). Why the weld: a pure
+friction grasp on the compliant stage jitters at 2-3 mm/s along the closing direction in
+PyBullet, so the target would never read as at rest (1 mm/s); with the constraint a held target
+settles below 0.01 mm/s.
 """
 
 from __future__ import annotations
@@ -50,8 +51,9 @@ from pybullet_utils import bullet_client
 
 from sim.assets.make_urdf import FIN_SIZE, FINGER_FORCE, FINGER_VELOCITY, JOINT_FORCE, TCP_OFFSET
 from sim.config import SimConfig
-from sim.grasp import FinFrame, GraspCheck, GraspRule, PadContact, check_grasp
+from sim.grasp import GraspCheck, GraspRule
 from sim.piper import GRIPPER_STROKE, JOINT_LOWER, JOINT_UPPER, JOINT_VELOCITY
+from sim.weld import FINGER_FRICTION, GraspMixin
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 ARM_JOINTS = ("joint1", "joint2", "joint3", "joint4", "joint5", "joint6")
@@ -62,7 +64,6 @@ TOOL_FROM_FLANGE = np.eye(4)
 TOOL_FROM_FLANGE[2, 3] = TCP_OFFSET
 # Grasp point height below the top of a fin: the pads' centre, 10 mm above the fingertips.
 GRASP_DEPTH = 0.02
-FINGER_FRICTION = 2.0
 STAGE_FORCES = (2000.0, 2000.0)  # N, the stage's velocity loop is stiff
 # Force resolution of the mount's F/T sensor (N): smaller readings are solver noise, not contact
 # (a small 6-axis sensor resolves a few mN).
@@ -101,7 +102,7 @@ class _DirectClient(bullet_client.BulletClient):
         self._client = p.connect(p.DIRECT)
 
 
-class Platform:
+class Platform(GraspMixin):
     """Arm, stage and workpiece in their own PyBullet client (always `p.DIRECT`)."""
 
     def __init__(self, config: SimConfig) -> None:
@@ -432,120 +433,6 @@ class Platform:
     def link_pose(self, body: int, link: int) -> tuple[np.ndarray, np.ndarray]:
         ls = self.bc.getLinkState(body, link, computeForwardKinematics=True)
         return np.array(ls[4]), np.array(ls[5])
-
-    # ---------------------------------------------------------------- grasp
-    def pad_contacts(self) -> tuple[list[PadContact], list[PadContact]]:
-        """Contacts of the left / right finger pad with the grip fins (last physics tick)."""
-        out = []
-        for f in ("finger_left", "finger_right"):
-            pts = self.bc.getContactPoints(self.arm_id, self.target_id, self.arm_links[f])
-            # c[4]: the fin's link, c[7]: normal on the fin pointing to the pad, c[9]: force
-            out.append(
-                [
-                    PadContact(c[4], np.asarray(c[7], float), float(c[9]))
-                    for c in pts
-                    if c[4] in self.feature_ids
-                ]
-            )
-        return out[0], out[1]
-
-    def fin_frames(self) -> dict[int, FinFrame]:
-        """Rotation and centre of every grip fin, by link index."""
-        out = {}
-        for link in self.feature_ids:
-            pos, quat = self.link_pose(self.target_id, link)  # fin frame: centre of its base
-            R = np.array(p.getMatrixFromQuaternion(quat.tolist())).reshape(3, 3)
-            out[link] = FinFrame(R, pos + R[:, 2] * FIN_SIZE[2] / 2)
-        return out
-
-    def grasp_check(self) -> GraspCheck:
-        """The grasp rule (`sim.grasp`) on the current contacts, opening and command."""
-        left, right = self.pad_contacts()
-        pos, quat = self.link_pose(self.arm_id, self.arm_links["gripper_base"])
-        R = np.array(p.getMatrixFromQuaternion(quat.tolist())).reshape(3, 3)
-        fingers = [s[0] for s in self.bc.getJointStates(self.arm_id, self.finger_ids)]
-        return check_grasp(
-            left,
-            right,
-            self.fin_frames(),
-            R[:, 1],  # the left finger opens along the gripper's +y (assets/make_urdf.py)
-            pos,
-            (float(fingers[0]), float(fingers[1])),
-            self.gripper_target,
-            self.grasp_rule,
-        )
-
-    def squeezing(self) -> bool:
-        """The gripper is commanded closed past its measured opening (it presses on something)."""
-        opening = self.joint_state()[0][6]
-        return self.gripper_target < opening - self.grasp_rule.squeeze_margin
-
-    def update_grasp(self) -> bool:
-        """Decide `grasped` after a control step, forming / dissolving the stabilising weld.
-
-        Without a weld, `grasped` is the rule (`grasp_check`) now. The weld (if
-        `SimConfig.grasp_constraint`) forms only when the rule holds; it dissolves at once when
-        the command opens, and when the rule has failed for more than `GraspRule.release_ticks`
-        physics ticks in a row (a pad lost contact, the fin slipped out). While it holds, the
-        target is grasped.
-        """
-        check = self.grasp_check()
-        self.last_grasp_check = check
-        if self.constraint_id is not None:
-            if not self.squeezing():
-                self.release_grasp()
-            elif check.ok:
-                self._grasp_failed_ticks = 0
-                self.bc.changeConstraint(self.constraint_id, maxForce=self.weld_force(check))
-            else:
-                self._grasp_failed_ticks += self._last_ticks
-                if self._grasp_failed_ticks > self.grasp_rule.release_ticks:
-                    self.release_grasp()
-        elif check.ok and self.config.grasp_constraint:
-            self._form_constraint(check.feature, self.weld_force(check))
-        return check.ok or self.constraint_id is not None
-
-    @staticmethod
-    def weld_force(check: GraspCheck) -> float:
-        """What the pads' friction can hold now (N): mu times the two pads' squeeze.
-
-        The weld may never hold more than a friction grasp could (Coulomb: each pad transmits at
-        most mu N tangentially), so a policy cannot yank the target harder than real pads allow.
-        """
-        return FINGER_FRICTION * float(sum(check.squeeze))
-
-    def _form_constraint(self, feature_link: int, max_force: float) -> None:
-        bc = self.bc
-        g_link = self.arm_links["gripper_base"]
-        gp, gq = self.link_pose(self.arm_id, g_link)
-        fp, fq = self.link_pose(self.target_id, feature_link)
-        # The feature's pose in the gripper frame: the constraint keeps the current relative pose.
-        inv_p, inv_q = bc.invertTransform(gp.tolist(), gq.tolist())
-        rel_p, rel_q = bc.multiplyTransforms(inv_p, inv_q, fp.tolist(), fq.tolist())
-        com_g = bc.getDynamicsInfo(self.arm_id, g_link)[3]
-        com_f = bc.getDynamicsInfo(self.target_id, feature_link)[3]
-        # Constraint frames are given relative to each link's centre of mass.
-        parent_pos = np.array(rel_p) - np.array(com_g)
-        cid = bc.createConstraint(
-            self.arm_id,
-            g_link,
-            self.target_id,
-            feature_link,
-            p.JOINT_FIXED,
-            (0, 0, 0),
-            parentFramePosition=parent_pos.tolist(),
-            childFramePosition=(-np.array(com_f)).tolist(),
-            parentFrameOrientation=rel_q,
-            childFrameOrientation=(0, 0, 0, 1),
-        )
-        bc.changeConstraint(cid, maxForce=max_force)
-        self.constraint_id = cid
-
-    def release_grasp(self) -> None:
-        if self.constraint_id is not None:
-            self.bc.removeConstraint(self.constraint_id)
-            self.constraint_id = None
-        self._grasp_failed_ticks = 0
 
     def in_workspace(self) -> bool:
         """The stage is inside its workspace (away from its travel ends)."""

@@ -10,6 +10,7 @@ DVC reads as metrics. The loop and the latency model are `corract.rollout`'s.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import multiprocessing as mp
 from collections.abc import Callable
@@ -48,6 +49,7 @@ class EvalSpec:
         return [(i, c, s) for i, (c, s) in enumerate(pairs)]
 
 
+@functools.lru_cache(maxsize=8)  # once per worker, not once per episode (checkpoints are large)
 def file_hash(path: str | Path | None) -> str:
     """First 16 hex digits of a file's sha256 ("" for none)."""
     if path is None:

@@ -11,8 +11,10 @@ The loop (`run_episode`) is the same for every policy; what differs is the chunk
 Latency (diffusion_policy's real-robot convention): simulated time runs on while a policy
 thinks. A chunk predicted from the observation of step t becomes available at step t + L, with
 L = ceil(latency / control period), and L = 0 when the latency fits within one period (as in
-ACT's own evaluation). One inference runs at a time, so the next query is at t + max(L, m), with
-m = 1 under temporal aggregation and m = n_action_steps otherwise. The action executed at step s:
+ACT's own evaluation). One inference runs at a time: under temporal aggregation the next query
+is at t + max(L, 1); otherwise at t + max(L, m - L), m = n_action_steps, so that the next chunk
+arrives as the current queue runs out (diffusion_policy's real-robot loop overlaps inference with
+execution), never while an inference still runs. The action executed at step s:
 - temporal aggregation: the predictions for s of every chunk available by s (entry s - t of the
   chunk made at t), weighted w_i = exp(-k i) (`corract.policies.aggregation`, i = 0 the newest
   in the paper's convention); a chunk whose horizon ended before s no longer counts;
@@ -162,7 +164,9 @@ class Executor:
         if not self.aggregate:
             chunk = chunk[: self.n_action_steps]  # the queue that runs (diffusion_policy)
         self.chunks.append((t, np.asarray(chunk, np.float32)))
-        self.next_query = t + max(self.latency, 1 if self.aggregate else self.n_action_steps)
+        L = self.latency
+        # the policy is busy for L steps; a queue asks for its successor L steps before it ends
+        self.next_query = t + (max(L, 1) if self.aggregate else max(L, self.n_action_steps - L, 1))
 
     def action(self, s: int) -> np.ndarray:
         """The action executed at step s."""

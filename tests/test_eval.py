@@ -69,11 +69,12 @@ def test_a_late_chunk_drops_its_stale_actions(aggregate):
         assert queried == [0, 3, 6, 9]
         # step 6: chunks from 0 (entry 6) and 3 (entry 3), equal weights with k = 0
         assert executed[6] == pytest.approx((6.0 + 303.0) / 2)
-    else:  # queue of 5: the next query when the policy is free and the queue would run out
-        assert queried == [0, 5]
+    else:  # queue of 5: the next query once the policy is free (max(L, m - L) = 3 steps on)
+        assert queried == [0, 3, 6, 9]
         assert executed[4] == 4.0  # steps 3, 4 of chunk 0 ...
-        assert executed[5:8] == [4.0, 4.0, 4.0]  # ... then its last action while chunk 5 is late
-        assert executed[8] == 503.0
+        assert executed[5] == 4.0  # ... then its last action while chunk 3 is still late
+        assert executed[6:8] == [303.0, 304.0]  # chunk 3's actions for steps 6, 7
+        assert executed[9] == 603.0
 
 
 def test_without_latency_the_queue_equals_select_action(smoke, act_file):
@@ -274,7 +275,8 @@ def test_diffusion_policy_runs_its_queue_through_the_loop(smoke):
     finally:
         env.close()
     starts = [t for t, _ in trace.chunks]
-    assert starts == list(range(0, trace.steps, max(2, steps)))  # one inference at a time
+    # one inference at a time, each asked for L = 2 steps before the queue runs out
+    assert starts == list(range(0, trace.steps, max(2, steps - 2)))
     assert all(c.shape == (steps, 7) for _, c in trace.chunks)
     # the arm held its start pose until the first chunk arrived at step 2
     np.testing.assert_array_equal(trace.actions[0], trace.qpos[0])

@@ -22,8 +22,8 @@ import numpy as np
 
 from corract.metrics import cluster_divergence, tool_points, wilson_interval
 from corract.spacecraft import SpacecraftConfig
+from sim.platform import ARM_JOINTS
 
-ARM_JOINTS = ("joint1", "joint2", "joint3", "joint4", "joint5", "joint6")
 TORQUE_WINDOW_S = 2.0  # efforts kept this long before and after the first grasp
 
 

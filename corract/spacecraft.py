@@ -106,7 +106,6 @@ class ArmModel:
         if len(roots) != 1:
             raise ValueError(f"URDF: expected one root link, found {roots}")
         self.root = roots[0]
-        self.movable = [j.name for j in joints if j.kind != "fixed"]
 
     @classmethod
     def from_urdf(cls, source: str | Path) -> ArmModel:

@@ -73,7 +73,8 @@ def run_eval(
         raise ValueError(
             f"--policy: unknown policy {policy!r}; known: expert, {registered_policies()}"
         )
-    grid = sim.make_env(scenario, config=params.sim).unwrapped.scenario.cells()
+    # the grid's cells from the scenario itself (building an env would start a PyBullet world)
+    grid = sim.SCENARIOS[scenario]().cells()
     if cell is not None and not grid:
         raise ValueError(f"--cell: scenario {scenario!r} has no grid cells")
     if cell is not None and not 0 <= cell < len(grid):

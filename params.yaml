@@ -172,8 +172,11 @@ profiles:
     # samples/s: README, Profiles; per run in models/<policy>.json). A checkpoint every 200 steps
     # (a few minutes of training here): a killed run loses at most that.
     train:
-      epochs: 3
+      epochs: 5
+      precision: bf16-mixed
       checkpoint_every_n_steps: 200
+      eval_every_epochs: 1
+      eval_episodes: 4
       # Departures from the reference recipes (3 epochs are 1,317 optimizer steps here,
       # models/<policy>.json; the reference recipes are tuned for runs of thousands of epochs):
       # - act, corract: lr 1e-4, not 1e-5: a short run from scratch; 1e-4 is what the measured

@@ -126,6 +126,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--steps", type=int, default=10, help="timed optimizer steps")
     ap.add_argument("--episodes", type=int, default=4, help="synthetic cache: episodes")
     ap.add_argument("--frames", type=int, default=40, help="synthetic cache: frames per episode")
+    ap.add_argument("--precision", default=None, help="override train.precision (bf16-mixed)")
+    ap.add_argument("--loader-workers", type=int, default=None, help="override data.loader_workers")
     args = ap.parse_args(argv)
     if args.steps < 1 or args.warmup < 1:
         ap.error("--steps and --warmup must be at least 1")
@@ -134,6 +136,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from corract.policies.registry import registered_policies
 
     params = load_params(profile=args.profile)
+    if args.precision is not None:
+        params = dataclasses.replace(
+            params, train=dataclasses.replace(params.train, precision=args.precision)
+        )
+    if args.loader_workers is not None:
+        params = dataclasses.replace(
+            params, data=dataclasses.replace(params.data, loader_workers=args.loader_workers)
+        )
     names = args.policies or registered_policies()
     unknown = sorted(set(names) - set(registered_policies()))
     if unknown:
@@ -156,6 +166,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "profile": params.profile,
         "cache": source,
         "device": str(params.train.accelerator),
+        "precision": str(params.train.precision),
+        "loader_workers": params.data.loader_workers,
         "torch_threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
         "machine": platform.machine(),

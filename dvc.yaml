@@ -57,6 +57,7 @@ stages:
       - data.image_height
       - data.image_width
       - data.correlation_camera
+      - data.cameras
       - data.pair_gap
       - data.chunk_size
       - data.std_min

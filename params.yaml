@@ -36,6 +36,7 @@ data:
   image_height: 96
   image_width: 128
   correlation_camera: global_front
+  cameras: null  # the store's cameras in store order; or a list: those, in that order
   pair_gap: 1
   chunk_size: 20
   std_min: 0.01

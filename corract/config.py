@@ -18,7 +18,7 @@ import yaml
 
 from corract.schema import ConfigError, build, deep_merge
 from corract.spacecraft import SpacecraftConfig
-from sim.config import CAMERA_NAMES, SimConfig
+from sim.config import SimConfig
 
 PROFILES = ("smoke", "cpu", "paper")
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -35,7 +35,11 @@ class DataConfig:
     keep_failed: bool = False
     image_height: int = 96  # training resolution (frames are resized in the pairs stage)
     image_width: int = 128
+    # camera names come from the episode store (any names: a real robot's `cam_high`, ...);
+    # checked against the store's cameras by the pairs stage
     correlation_camera: str = "global_front"
+    # the cameras trained on, in this order; null: every camera of the store, in store order
+    cameras: tuple[str, ...] | None = None
     pair_gap: int = 1  # I_t is paired with I_{t-gap} (paper: consecutive frames)
     chunk_size: int = 20  # k, the action chunk length served with every sample
     std_min: float = 0.01  # normalisation std is clipped from below, as ACT does
@@ -49,8 +53,17 @@ class DataConfig:
             raise ValueError("episodes must be at least 1")
         if self.workers < 1:
             raise ValueError("workers must be at least 1")
-        if self.correlation_camera not in CAMERA_NAMES:
-            raise ValueError(f"correlation_camera must be one of {CAMERA_NAMES}")
+        if not self.correlation_camera:
+            raise ValueError("correlation_camera must be a camera name")
+        if self.cameras is not None and (
+            not self.cameras or len(set(self.cameras)) != len(self.cameras)
+        ):
+            raise ValueError(f"cameras: expected null or distinct names, got {self.cameras}")
+        if self.cameras is not None and self.correlation_camera not in self.cameras:
+            raise ValueError(
+                f"correlation_camera {self.correlation_camera!r} is not among cameras "
+                f"{self.cameras}"
+            )
         if self.pair_gap < 1:
             raise ValueError("pair_gap must be at least 1")
         if self.chunk_size < 1:

@@ -105,24 +105,38 @@ def _init_worker(spec: EvalSpec) -> None:
     )
 
 
-def check_compatible(policy: Any, spec: EvalSpec) -> None:
-    """The bench must render what the policy was trained on (size, rate, cameras)."""
-    f = policy.features
-    cfg = spec.sim
+def bench_mismatch(features: Any, cfg: Any) -> str | None:
+    """Why the bench (SimConfig `cfg`) cannot run a policy with these features, or None: it must
+    render the policy's image size and cameras at its rate, and drive its state/action dims (the
+    arm's joints). A policy trained on a foreign store (a real robot's cameras, 14 dims) cannot."""
+    from sim.config import JOINT_NAMES
+
+    f = features
     if (cfg.image_height, cfg.image_width) != (f.image_height, f.image_width):
-        raise ValueError(
-            f"{spec.checkpoint}: policy {policy.name} was trained on {f.image_height}x"
-            f"{f.image_width} images but the bench renders {cfg.image_height}x{cfg.image_width} "
-            "(sim.image_height/width); evaluate with the profile it was trained with"
+        return (
+            f"it was trained on {f.image_height}x{f.image_width} images but the bench renders "
+            f"{cfg.image_height}x{cfg.image_width} (sim.image_height/width); evaluate with the "
+            "profile it was trained with"
         )
     if abs(cfg.control_hz - f.fps) > 1e-6:
-        raise ValueError(
-            f"{spec.checkpoint}: policy {policy.name} was trained at {f.fps:g} Hz but the bench "
-            f"runs at {cfg.control_hz} Hz (sim.control_hz)"
-        )
-    missing = sorted(set(f.cameras) - set(cfg.cameras))
+        return f"it was trained at {f.fps:g} Hz but the bench runs at {cfg.control_hz} Hz"
+    missing = [c for c in f.cameras if c not in cfg.cameras]
     if missing:
-        raise ValueError(f"{spec.checkpoint}: the bench has no camera(s) {missing}")
+        return f"the bench has no camera(s) {missing} (its cameras: {list(cfg.cameras)})"
+    if (f.state_dim, f.action_dim) != (len(JOINT_NAMES), len(JOINT_NAMES)):
+        return (
+            f"its state/action dims are {f.state_dim}/{f.action_dim}; the bench's arm has "
+            f"{len(JOINT_NAMES)} ({', '.join(JOINT_NAMES)})"
+        )
+    return None
+
+
+def check_compatible(policy: Any, spec: EvalSpec) -> None:
+    """The bench must render what the policy was trained on (size, rate, cameras) and drive its
+    dims; a clear error otherwise."""
+    why = bench_mismatch(policy.features, spec.sim)
+    if why is not None:
+        raise ValueError(f"{spec.checkpoint}: policy {policy.name} cannot run on the bench: {why}")
 
 
 def _episode(task: tuple[int, int | None, int]) -> dict[str, Any]:

@@ -321,6 +321,9 @@ def fit(
 
     t_start = time.perf_counter()
     L.seed_everything(params.seed, workers=True, verbose=False)
+    from corract.data.pairs import check_cache_settings
+
+    check_cache_settings(pairs, params.data)
     probe = make_datamodule(params, pairs)
     policy = build_policy(params, policy_name, probe.features, probe.stats)
     prev = tuple(getattr(policy, "prev_cameras", ()))
@@ -356,10 +359,16 @@ def fit(
     all_callbacks: list[Callback] = [summary, checkpoint, *(callbacks or [])]
     closed_loop = None
     if cfg.eval_every_epochs > 0:
-        closed_loop = ClosedLoopEval(
-            params, cfg.eval_every_epochs, cfg.eval_episodes, cfg.eval_scenario
-        )
-        all_callbacks.append(closed_loop)
+        from corract.evaluate import bench_mismatch
+
+        why = bench_mismatch(policy.features, params.sim)
+        if why is None:
+            closed_loop = ClosedLoopEval(
+                params, cfg.eval_every_epochs, cfg.eval_episodes, cfg.eval_scenario
+            )
+            all_callbacks.append(closed_loop)
+        else:  # e.g. a real robot's store: its cameras and joints are not the bench's
+            _say(f"{policy_name}: no closed-loop evaluation during training: {why}")
     if loggers:  # LearningRateMonitor refuses a trainer without a logger
         all_callbacks.append(LearningRateMonitor(logging_interval="step"))
     with torch_flags_restored():

@@ -32,7 +32,6 @@ from tqdm import tqdm
 from corract.data.atomic import atomic_dir
 from corract.data.episode import EPISODE_GLOB, EpisodeError, EpisodeInfo, validate_episode
 from corract.data.zarr_io import FrameWriter, create_frames, open_checked, write_lowdim
-from sim.config import JOINT_NAMES
 
 log = logging.getLogger(__name__)
 
@@ -110,10 +109,9 @@ def sha256(path: Path) -> str:
 
 
 def _joint_names(ref: EpisodeInfo) -> list[str]:
+    """The episodes' own names (the recorder writes the simulator's), else q0 .. q{D-1}."""
     if ref.joint_names is not None:
         return list(ref.joint_names)
-    if ref.state_dim == len(JOINT_NAMES):
-        return list(JOINT_NAMES)
     return [f"q{i}" for i in range(ref.state_dim)]
 
 

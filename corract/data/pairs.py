@@ -3,7 +3,8 @@ training sample needs precomputed.
 
 ```
 PAIRS.zarr/
-  images/<camera>   (N, h, w, 3) uint8   every camera, data.image_height x image_width (INTER_AREA)
+  images/<camera>   (N, h, w, 3) uint8   data.image_height x image_width (INTER_AREA), every camera
+                                         of the store or those `data.cameras` names, in that order
   qpos (N, D), action (N, A) float32     raw values
   prev_index (N,) int64                  index of frame t - gap in the same episode (edge-padded)
   chunk_index (N, k) int64               t .. t+k-1, clamped to the episode's last frame
@@ -106,6 +107,46 @@ def resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
     return out
 
 
+def select_cameras(store: str | os.PathLike, available: list[str], cfg: DataConfig) -> list[str]:
+    """The cameras the cache serves, in order: `data.cameras`, or every camera of the store in
+    store order when it is null. A requested camera or the correlation camera missing from the
+    store is an error naming the store, the setting and the store's cameras."""
+    if cfg.cameras is None:
+        cameras = list(available)
+    else:
+        missing = [c for c in cfg.cameras if c not in available]
+        if missing:
+            raise ValueError(
+                f"{store}: attrs.cameras: camera(s) {missing} (data.cameras) not in the store; "
+                f"its cameras: {available}"
+            )
+        cameras = list(cfg.cameras)
+    if cfg.correlation_camera not in cameras:
+        where = "the store's cameras" if cfg.cameras is None else "data.cameras"
+        raise ValueError(
+            f"{store}: attrs.cameras: the correlation camera {cfg.correlation_camera!r} "
+            f"(data.correlation_camera) is not among {where} {cameras}; the store has {available}"
+        )
+    return cameras
+
+
+def check_cache_settings(pairs_path: str | os.PathLike, cfg: DataConfig) -> None:
+    """The cache was built with these camera settings (else: rebuild it with `corract data
+    pairs`): its correlation camera, and its cameras when `data.cameras` names them."""
+    attrs = dict(open_pairs(pairs_path).attrs)
+    if attrs["correlation_camera"] != cfg.correlation_camera:
+        raise ValueError(
+            f"{pairs_path}: attrs.correlation_camera: built for {attrs['correlation_camera']!r}, "
+            f"but data.correlation_camera is {cfg.correlation_camera!r}; rebuild it with "
+            "`corract data pairs`"
+        )
+    if cfg.cameras is not None and list(attrs["cameras"]) != list(cfg.cameras):
+        raise ValueError(
+            f"{pairs_path}: attrs.cameras: built with {attrs['cameras']}, but data.cameras is "
+            f"{list(cfg.cameras)}; rebuild it with `corract data pairs`"
+        )
+
+
 def _fingerprint(store_attrs: dict) -> str:
     h = hashlib.sha256()
     for src in store_attrs.get("sources", []):
@@ -119,12 +160,7 @@ def build_pairs(
     """Build the pair cache at `out` (atomically) from an episode store with settings `cfg`."""
     src = open_store(store)
     attrs = dict(src.attrs)
-    cameras = list(attrs["cameras"])
-    if cfg.correlation_camera not in cameras:
-        raise ValueError(
-            f"{store}: attrs.cameras: the correlation camera {cfg.correlation_camera!r} "
-            f"(data.correlation_camera) is not among the store's cameras {cameras}"
-        )
+    cameras = select_cameras(store, list(attrs["cameras"]), cfg)
     ends = src["meta/episode_ends"][:]
     n = int(ends[-1])
     idx = pair_indices(ends, cfg.pair_gap, cfg.chunk_size)
@@ -167,6 +203,7 @@ def build_pairs(
                 "std_min": cfg.std_min,
                 "fps": attrs["fps"],
                 "cameras": cameras,
+                "store_cameras": list(attrs["cameras"]),
                 "joint_names": attrs["joint_names"],
                 "state_dim": attrs["state_dim"],
                 "action_dim": attrs["action_dim"],

@@ -19,7 +19,6 @@ from torch import Tensor, nn
 
 from corract.config import InferenceConfig
 from corract.policies.aggregation import TemporalAggregator
-from sim.config import CAMERA_NAMES
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -28,7 +27,12 @@ STAT_KEYS = ("qpos_mean", "qpos_std", "action_mean", "action_std")
 
 @dataclass(frozen=True)
 class PolicyFeatures:
-    """Shared input/output facts, from the DataModule (never duplicated in policy configs)."""
+    """Shared input/output facts, from the DataModule (never duplicated in policy configs).
+
+    They come from the pair cache, hence from the episode store: camera names and their order,
+    state and action dimensions are whatever the demonstrations have. A policy file records them
+    (`features` in `policy_payload`), so evaluation and inference check what they feed it.
+    """
 
     cameras: tuple[str, ...]
     image_height: int
@@ -42,12 +46,16 @@ class PolicyFeatures:
     def __post_init__(self) -> None:
         cams = tuple(self.cameras)
         object.__setattr__(self, "cameras", cams)
-        if not cams or set(cams) - set(CAMERA_NAMES) or len(set(cams)) != len(cams):
-            raise ValueError(
-                f"features.cameras: expected distinct names from {CAMERA_NAMES}, got {cams}"
-            )
-        if list(cams) != [c for c in CAMERA_NAMES if c in cams]:
-            raise ValueError(f"features.cameras: expected the order of {CAMERA_NAMES}, got {cams}")
+        # any names (the store's); their order is the order of the visual tokens / features
+        if (
+            not cams
+            or len(set(cams)) != len(cams)
+            or not all(isinstance(c, str) and c for c in cams)
+        ):
+            raise ValueError(f"features.cameras: expected distinct camera names, got {cams}")
+        bad = [c for c in cams if "." in c or "/" in c]
+        if bad:  # module names (one backbone per camera) and Zarr array names
+            raise ValueError(f"features.cameras: names may not contain '.' or '/', got {bad}")
         if self.correlation_camera not in cams:
             raise ValueError(
                 f"features.correlation_camera: {self.correlation_camera!r} is not among {cams}"

@@ -16,12 +16,17 @@ from corract.policies.base import Policy, PolicyFeatures, make_policy
 
 
 def features_from_params(params: Params, state_dim: int | None = None) -> PolicyFeatures:
-    """The features a DataModule would report for this profile (joints from sim.config)."""
+    """The features a DataModule would report for this profile on the simulator's own data: its
+    cameras (`data.cameras` when set, else `sim.cameras`) and arm joints (from sim.config).
+
+    For the bench's introspection and latency; training reads its features from the pair cache.
+    """
     from sim.config import JOINT_NAMES
 
     dim = state_dim or len(JOINT_NAMES)
+    cameras = params.data.cameras if params.data.cameras is not None else params.sim.cameras
     return PolicyFeatures(
-        cameras=tuple(params.sim.cameras),
+        cameras=tuple(cameras),
         image_height=params.data.image_height,
         image_width=params.data.image_width,
         state_dim=dim,

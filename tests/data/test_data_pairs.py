@@ -94,3 +94,36 @@ def test_load_stats_reads_a_cache_without_limits(episodes: list[Path], tmp_path:
     shutil.rmtree(pairs / "stats" / "qpos_std")
     with pytest.raises(ValueError, match=r"stats: missing \['qpos_std'\].*corract data pairs"):
         load_stats(pairs)
+
+
+def test_data_cameras_select_and_order_the_cache(episodes: list[Path], tmp_path: Path) -> None:
+    """`data.cameras` picks cameras of the store in its own order; null keeps them all."""
+    store = ingest([episodes[0].parent], tmp_path / "s.zarr", progress=False)
+    cfg = DataConfig(image_height=16, image_width=20, chunk_size=5)
+    cache = open_pairs(build_pairs(store, tmp_path / "all.zarr", cfg, progress=False))
+    assert cache.attrs["cameras"] == ["global_front", "global_side", "hand_eye"]  # store order
+    pick = DataConfig(
+        image_height=16, image_width=20, chunk_size=5, cameras=("hand_eye", "global_front")
+    )
+    cache = open_pairs(build_pairs(store, tmp_path / "pick.zarr", pick, progress=False))
+    assert cache.attrs["cameras"] == ["hand_eye", "global_front"]
+    assert cache.attrs["store_cameras"] == ["global_front", "global_side", "hand_eye"]
+    assert sorted(name for name, _ in cache["images"].arrays()) == ["global_front", "hand_eye"]
+
+
+def test_unknown_camera_names_store_setting_and_choices(
+    episodes: list[Path], tmp_path: Path
+) -> None:
+    store = ingest([episodes[0].parent], tmp_path / "s.zarr", progress=False)
+    bad = DataConfig(cameras=("cam_high", "global_front"))
+    with pytest.raises(ValueError) as err:
+        build_pairs(store, tmp_path / "p.zarr", bad, progress=False)
+    msg = str(err.value)
+    assert str(store) in msg and "data.cameras" in msg and "['cam_high']" in msg
+    assert "['global_front', 'global_side', 'hand_eye']" in msg
+    corr = DataConfig(correlation_camera="cam_high")
+    with pytest.raises(ValueError, match=r"correlation camera .cam_high. \(data.correlation_"):
+        build_pairs(store, tmp_path / "p.zarr", corr, progress=False)
+    assert not (tmp_path / "p.zarr").exists()
+    with pytest.raises(ValueError, match="not among cameras"):
+        DataConfig(cameras=("hand_eye",))  # the default correlation camera left out

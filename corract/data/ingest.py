@@ -1,4 +1,5 @@
-"""ACT-layout HDF5 episodes -> one Zarr v3 store in diffusion_policy's ReplayBuffer layout.
+"""Episodes (ACT-layout HDF5 files, or LeRobotDataset v3 folders: corract/data/lerobot.py) -> one
+Zarr v3 store in diffusion_policy's ReplayBuffer layout.
 
 ```
 STORE.zarr/
@@ -8,7 +9,7 @@ STORE.zarr/
   meta/episode_ends                  (E,) int64, data length == episode_ends[-1]
   attrs: format, format_version, fps, cameras, image_shapes, joint_names, state_dim, action_dim,
          fields, episode_lengths, sources [{name, sha256, frames, seed, success, ...}],
-         scenarios (the distinct scenario specs), sim
+         source_format (hdf5 | lerobot), scenarios (the distinct scenario specs), sim
 ```
 
 Every episode is validated (and checked against the first one) before anything is written; the
@@ -20,7 +21,8 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -115,42 +117,117 @@ def _joint_names(ref: EpisodeInfo) -> list[str]:
     return [f"q{i}" for i in range(ref.state_dim)]
 
 
+@dataclass
+class StoreEpisode:
+    """One validated episode as the store writer reads it, whatever it came from.
+
+    `lowdim()` returns qpos and action (and qvel / effort for the fields `info.fields` names),
+    (T, D) float; `frames(camera, block)` yields the camera's frames in order, in blocks of at
+    most `block` (b, H, W, 3) uint8; `source` is its entry of the store's `sources` attribute.
+    """
+
+    info: EpisodeInfo
+    source: dict[str, Any]
+    lowdim: Callable[[], dict[str, np.ndarray]]
+    frames: Callable[[str, int], Iterator[np.ndarray]]
+
+
+FORMATS = ("auto", "hdf5", "lerobot")
+
+
+def is_lerobot_dataset(path: str | os.PathLike) -> bool:
+    """A folder with meta/info.json (a LeRobotDataset; its version is checked when read)."""
+    return Path(path).is_dir() and (Path(path) / "meta" / "info.json").is_file()
+
+
+def detect_format(sources: Iterable[str | os.PathLike]) -> str:
+    """'lerobot' when every source is a folder with meta/info.json, else 'hdf5'."""
+    sources = [Path(s) for s in sources]
+    kinds = [is_lerobot_dataset(p) for p in sources]
+    if any(kinds) and not all(kinds):
+        other = sources[kinds.index(False)]
+        raise EpisodeError(
+            other, "format", "not a LeRobot dataset (no meta/info.json), unlike the other sources"
+        )
+    return "lerobot" if kinds and all(kinds) else "hdf5"
+
+
+def hdf5_episodes(
+    sources: Iterable[str | os.PathLike], progress: bool = True
+) -> list[StoreEpisode]:
+    """Every ACT-layout episode file of `sources`, validated (nothing read beyond the checks)."""
+    files = expand_sources(sources)
+    out = []
+    for p in tqdm(files, desc="validate", disable=not progress):
+        info = validate_episode(p)
+        source = {
+            "name": p.name,
+            "sha256": sha256(p),
+            "frames": info.length,
+            "seed": info.seed,
+            "success": info.success,
+            "relaxed_success": info.relaxed_success,
+        }
+        out.append(
+            StoreEpisode(
+                info,
+                source,
+                lowdim=lambda p=p: read_episode_lowdim(p),
+                frames=lambda cam, block, p=p: _hdf5_frames(p, cam, block),
+            )
+        )
+    return out
+
+
 def ingest(
     sources: Iterable[str | os.PathLike],
     out: str | os.PathLike,
     fps: float | None = None,
     progress: bool = True,
+    fmt: str = "auto",
 ) -> Path:
     """Validate every episode, then write the store at `out` atomically.
 
     Args:
-        sources: episode files or folders of `*.hdf5`.
+        sources: episode files or folders of `*.hdf5` (ACT's layout), or LeRobotDataset v3
+            folders (`meta/info.json`, see corract/data/lerobot.py).
         out: the store path (by convention `*.zarr`); replaced if it exists.
         fps: frame rate for files without an `fps` attribute (must agree with those that have it).
         progress: show a progress bar.
+        fmt: "hdf5", "lerobot", or "auto" (LeRobot when every source has meta/info.json).
 
     Raises:
         EpisodeError: naming the file and field of the first problem; nothing is written then.
     """
-    files = expand_sources(sources)
-    infos = [validate_episode(p) for p in tqdm(files, desc="validate", disable=not progress)]
+    sources = list(sources)
+    if fmt not in FORMATS:
+        raise ValueError(f"format: expected one of {FORMATS}, got {fmt!r}")
+    if fmt == "auto":
+        fmt = detect_format(sources)
+    if fmt == "lerobot":
+        from corract.data.lerobot import lerobot_episodes
+
+        with lerobot_episodes(sources, progress) as episodes:
+            return write_store(episodes, out, fps, progress, source_format="lerobot")
+    return write_store(hdf5_episodes(sources, progress), out, fps, progress, source_format="hdf5")
+
+
+def write_store(
+    episodes: Sequence[StoreEpisode],
+    out: str | os.PathLike,
+    fps: float | None = None,
+    progress: bool = True,
+    source_format: str = "hdf5",
+) -> Path:
+    """Check the episodes against each other, then write the store at `out` atomically."""
+    if not episodes:
+        raise EpisodeError("<sources>", "file", "no episodes given")
+    infos = [ep.info for ep in episodes]
     fps_value = _check_consistent(infos, fps)
     ref = infos[0]
     lengths = np.array([i.length for i in infos], dtype=np.int64)
     ends = np.cumsum(lengths)  # (E,)
     n = int(ends[-1])
-    sources_attr = []
-    for p, info in zip(files, infos, strict=True):
-        sources_attr.append(
-            {
-                "name": p.name,
-                "sha256": sha256(p),
-                "frames": info.length,
-                "seed": info.seed,
-                "success": info.success,
-                "relaxed_success": info.relaxed_success,
-            }
-        )
     scenarios: list[dict[str, Any]] = []
     for info in infos:
         if info.scenario is not None and info.scenario not in scenarios:
@@ -160,17 +237,27 @@ def ingest(
     with atomic_dir(out) as tmp:
         root = zarr.open_group(str(tmp), mode="w", zarr_format=3)
         # Low-dimensional arrays: small, concatenated in memory.
-        episodes = [read_episode_lowdim(p) for p in files]
+        lowdim = [ep.lowdim() for ep in episodes]
         for name in ("qpos", *(f for f in ref.fields if f != "qpos"), "action"):
-            data = np.concatenate([ep[name] for ep in episodes]).astype(np.float32)  # (N, D)
+            data = np.concatenate([ep[name] for ep in lowdim]).astype(np.float32)  # (N, D)
             write_lowdim(root, f"data/{name}", data)
         write_lowdim(root, "meta/episode_ends", ends)
         bar = tqdm(total=n * len(ref.cameras), desc="ingest frames", disable=not progress)
         for cam in ref.cameras:
             h, w = ref.image_shapes[cam]
             writer = FrameWriter(create_frames(root, f"data/images/{cam}", n, (h, w, 3)))
-            for p in files:
-                _copy_frames(p, cam, writer, bar)
+            for ep in episodes:
+                got = 0
+                for block in ep.frames(cam, max(1, writer.shard)):
+                    writer.append(block)
+                    got += len(block)
+                    bar.update(len(block))
+                if got != ep.info.length:  # a reader's own checks should have said why
+                    raise EpisodeError(
+                        ep.info.path,
+                        f"images/{cam}",
+                        f"expected {ep.info.length} frames, got {got}",
+                    )
             writer.close()
         bar.close()
         # Attributes last: their presence marks a complete store.
@@ -184,16 +271,21 @@ def ingest(
                 "action_dim": ref.action_dim,
                 "fields": list(ref.fields),
                 "n_frames": n,
-                "n_episodes": len(files),
+                "n_episodes": len(episodes),
                 "episode_lengths": lengths.tolist(),
-                "sources": sources_attr,
+                "sources": [ep.source for ep in episodes],
+                "source_format": source_format,
                 "scenarios": scenarios,
                 "sim": ref.sim,
             }
         )
         root.attrs.update({"format": STORE_FORMAT, "format_version": STORE_VERSION})
     log.info(
-        "ingest: %d episodes, %d frames, cameras %s -> %s", len(files), n, list(ref.cameras), out
+        "ingest: %d episodes, %d frames, cameras %s -> %s",
+        len(episodes),
+        n,
+        list(ref.cameras),
+        out,
     )
     return out
 
@@ -208,15 +300,12 @@ def read_episode_lowdim(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def _copy_frames(path: Path, cam: str, writer: FrameWriter, bar: tqdm) -> None:
+def _hdf5_frames(path: Path, cam: str, block: int) -> Iterator[np.ndarray]:
     try:
         with h5py.File(path, "r") as f:
             ds = f[f"observations/images/{cam}"]
-            step = max(1, writer.shard)
-            for start in range(0, ds.shape[0], step):
-                block = ds[start : start + step]  # (<=step, H, W, 3)
-                writer.append(block)
-                bar.update(len(block))
+            for start in range(0, ds.shape[0], block):
+                yield ds[start : start + block]  # (<=block, H, W, 3)
     except OSError as err:
         raise EpisodeError(
             path, f"/observations/images/{cam}", f"unreadable frames: {err}"
@@ -233,4 +322,14 @@ def open_store(path: str | os.PathLike) -> zarr.Group:
     return group
 
 
-__all__ = ["STORE_FORMAT", "expand_sources", "ingest", "open_store"]
+__all__ = [
+    "FORMATS",
+    "STORE_FORMAT",
+    "StoreEpisode",
+    "detect_format",
+    "expand_sources",
+    "hdf5_episodes",
+    "ingest",
+    "open_store",
+    "write_store",
+]

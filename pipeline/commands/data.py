@@ -59,15 +59,24 @@ def record_cmd(
 
 @app.command("ingest")
 def ingest_cmd(
-    sources: list[Path] = typer.Argument(..., help="episode files or folders of *.hdf5"),
+    sources: list[Path] = typer.Argument(
+        ..., help="episode files or folders of *.hdf5, or LeRobotDataset v3 folders"
+    ),
     out: Path = typer.Option(..., "--out", help="the Zarr store to write (STORE.zarr)"),
     fps: float = typer.Option(None, "--fps", help="frame rate for files without attrs.fps"),
+    fmt: str = typer.Option(
+        "auto",
+        "--format",
+        help="hdf5 (ACT layout), lerobot (LeRobotDataset v3), or auto: lerobot when every "
+        "source is a folder with meta/info.json",
+    ),
 ) -> None:
-    """Validate ACT-layout HDF5 episodes and write one Zarr v3 store (atomically)."""
+    """Validate episodes (ACT-layout HDF5 or LeRobotDataset v3) and write one Zarr v3 store
+    (atomically)."""
     from corract.data.ingest import ingest
 
     _setup_logging()
-    ingest(sources, out, fps=fps)
+    ingest(sources, out, fps=fps, fmt=fmt)
     typer.echo(f"wrote {out}")
 
 
@@ -106,6 +115,7 @@ def info_cmd(path: Path = typer.Argument(..., help="an episode store or a pair c
     attrs = dict(group.attrs)
     size, n_files = _du(path)
     keys = ("format", "n_episodes", "n_frames", "cameras", "fps", "state_dim", "action_dim")
+    keys += ("source_format",)
     out = {k: attrs.get(k) for k in keys}
     out.update({"bytes_on_disk": size, "files": n_files})
     typer.echo(json.dumps(out, indent=2))

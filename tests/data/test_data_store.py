@@ -59,13 +59,13 @@ KILLER = """
 import os, signal, sys
 import corract.data.ingest as ing
 calls = []
-original = ing._copy_frames
+original = ing._hdf5_frames
 def copy_then_die(*args):
     calls.append(1)
     if len(calls) == 3:
         os.kill(os.getpid(), signal.SIGKILL)
     return original(*args)
-ing._copy_frames = copy_then_die
+ing._hdf5_frames = copy_then_die
 ing.ingest([sys.argv[1]], sys.argv[2], progress=False)
 """
 

@@ -246,3 +246,23 @@ def test_make_policy_errors(smoke_features) -> None:
     with pytest.raises(ValueError, match="horizon"):
         cfg = dataclasses.replace(p.policy_config("dp"), horizon=16)
         make_policy("dp", cfg, smoke_features, None)  # smoke serves chunks of 10
+
+
+def test_features_take_any_camera_names_in_their_own_order(smoke_features) -> None:
+    """A real robot's cameras and dims (the store's): accepted as given; the order is kept."""
+    from corract.policies import PolicyFeatures
+
+    cams = ("cam_right_wrist", "cam_high", "cam_left_wrist")
+    f = dataclasses.replace(
+        smoke_features, cameras=cams, correlation_camera="cam_high", state_dim=14, action_dim=14
+    )
+    assert f.cameras == cams
+    policy = make_policy("act", load_params(profile="smoke").policy_config("act"), f, None)
+    assert list(policy.backbones) == list(cams)
+    for bad, match in (
+        (("cam_high", "cam_high"), "distinct camera names"),
+        (("cam.high",), r"may not contain '\.' or '/'"),
+        (("cam_low",), "correlation_camera: 'cam_high' is not among"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            PolicyFeatures(**{**dataclasses.asdict(f), "cameras": bad})

@@ -134,6 +134,7 @@ stages:
       - corract/spacecraft.py
       - pipeline/commands/limits.py
       - sim/assets/piper_x.urdf
+      - sim/geometry.py
     params:
       - spacecraft
       - sim.masd_limits

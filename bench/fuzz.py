@@ -41,8 +41,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import sim
 from corract.data.atomic import write_json
-from sim.assets.make_urdf import MOUNT_Z, STAGE_X, STAGE_Y
 from sim.config import JOINT_NAMES
+from sim.geometry import MOUNT_Z, STAGE_X, STAGE_Y
 
 MODES = ("uniform", "bang_bang", "out_of_range", "non_finite")
 BANG_BANG_FLIP = 0.2  # per element and step

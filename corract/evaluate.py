@@ -94,14 +94,14 @@ def _init_worker(spec: EvalSpec) -> None:
             agg_k=inf.agg_k,
             agg_convention=inf.agg_convention,
         )
-    from sim.assets import make_urdf
+    from sim.geometry import ARM_URDF
 
     _WORKER.update(
         spec=spec,
         env=env,
         source=source,
         executor=executor,
-        model=ArmModel.from_urdf(Path(make_urdf.HERE) / "piper_x.urdf"),
+        model=ArmModel.from_urdf(ARM_URDF),
     )
 
 

@@ -68,7 +68,7 @@ def cluster_divergence(
 
 def tool_points(joints: np.ndarray) -> np.ndarray:
     """(N, 3) world tool points of joint vectors (N, >= 6) (the bench's kinematics)."""
-    from sim.assets.make_urdf import TCP_OFFSET
+    from sim.geometry import TCP_OFFSET
     from sim.piper import forward_kinematics
 
     tool = np.array([0.0, 0.0, TCP_OFFSET, 1.0])  # the tool point in the flange frame

@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.assets.make_urdf import FIN_SIZE
 from sim.config import SimConfig
+from sim.geometry import FIN_SIZE
 from sim.kinematics import (
     SmoothTracker,
     duration_for_limits,

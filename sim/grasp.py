@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.assets.make_urdf import FIN_SIZE
+from sim.geometry import FIN_SIZE
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ Simplifications, and why:
   base or the stage (pairs filtered): nothing there can touch, and it saves physics time.
 - `SOLVER_ITERATIONS` = 20 (PyBullet's default: 50): grasps and contacts stay stable and a tick
   costs about 30 us.
-- Masses and inertias are solid boxes (see `assets/make_urdf.py`).
+- Masses and inertias are solid boxes (see `sim/geometry.py`, written out by `assets/make_urdf.py`).
 
 Grasp (`sim.weld`, a mixin of Platform): `grasped` follows the rule of `sim.grasp` (each pad
 on a side face of the same fin, the normals opposed, the fin between the pads, the opening
@@ -43,19 +43,25 @@ from __future__ import annotations
 
 import math
 import os
-from pathlib import Path
 
 import numpy as np
 import pybullet as p
 from pybullet_utils import bullet_client
 
-from sim.assets.make_urdf import FIN_SIZE, FINGER_FORCE, FINGER_VELOCITY, JOINT_FORCE, TCP_OFFSET
 from sim.config import SimConfig
+from sim.geometry import (
+    ARM_URDF,
+    FIN_SIZE,
+    FINGER_FORCE,
+    FINGER_VELOCITY,
+    JOINT_FORCE,
+    STAGE_URDF,
+    TCP_OFFSET,
+)
 from sim.grasp import GraspCheck, GraspRule
 from sim.piper import GRIPPER_STROKE, JOINT_LOWER, JOINT_UPPER, JOINT_VELOCITY
 from sim.weld import FINGER_FRICTION, GraspMixin
 
-ASSETS = Path(__file__).resolve().parent / "assets"
 ARM_JOINTS = ("joint1", "joint2", "joint3", "joint4", "joint5", "joint6")
 FINGER_JOINTS = ("finger_left_joint", "finger_right_joint")
 FEATURE_LINKS = ("handle_left", "handle_right")  # graspable features, in `grasp_features` order
@@ -117,8 +123,8 @@ class Platform(GraspMixin):
             numSolverIterations=SOLVER_ITERATIONS, deterministicOverlappingPairs=1
         )
         self.table_id = self._make_table()
-        self.arm_id = bc.loadURDF(str(ASSETS / "piper_x.urdf"), useFixedBase=True)
-        self.target_id = bc.loadURDF(str(ASSETS / "stage.urdf"), useFixedBase=True)
+        self.arm_id = bc.loadURDF(str(ARM_URDF), useFixedBase=True)
+        self.target_id = bc.loadURDF(str(STAGE_URDF), useFixedBase=True)
         # The table never touches the fixed arm base or the mounted stage: skip those pairs.
         bc.setCollisionFilterPair(self.table_id, self.arm_id, -1, -1, enableCollision=0)
         for link in range(-1, bc.getNumJoints(self.target_id)):

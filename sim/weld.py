@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
-from sim.assets.make_urdf import FIN_SIZE
+from sim.geometry import FIN_SIZE
 from sim.grasp import FinFrame, GraspCheck, PadContact, check_grasp
 
 FINGER_FRICTION = 2.0  # friction of the finger pads (also what bounds the weld's force)

@@ -87,10 +87,15 @@ def atomic_file(target: str | os.PathLike) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def write_text(target: str | os.PathLike, text: str) -> Path:
+    """Write `text` to `target` atomically (`atomic_file`)."""
+    with atomic_file(target) as tmp:
+        tmp.write_text(text)
+    return Path(target)
+
+
 def write_json(target: str | os.PathLike, data: Any, sort_keys: bool = False) -> Path:
     """Write `data` as indented JSON to `target` atomically (`atomic_file`)."""
     import json
 
-    with atomic_file(target) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, sort_keys=sort_keys) + "\n")
-    return Path(target)
+    return write_text(target, json.dumps(data, indent=2, sort_keys=sort_keys) + "\n")

@@ -25,10 +25,10 @@ def register(app: typer.Typer) -> None:
         from corract.config import load_params
         from corract.data.atomic import atomic_file
         from corract.spacecraft import PAPER_ALPHA_MAX, derive_limits
-        from sim.assets import make_urdf
+        from sim.geometry import ARM_URDF
 
         params = load_params(params_file, profile=profile)
-        urdf = urdf or Path(make_urdf.HERE) / "piper_x.urdf"
+        urdf = urdf or ARM_URDF
         if not urdf.is_file():
             raise FileNotFoundError(f"{urdf}: URDF not found")
         derived = derive_limits(urdf, params.spacecraft)

@@ -56,7 +56,6 @@ import cv2
 import numpy as np
 import pybullet as p
 
-from sim.assets.make_urdf import BODY_SIZE, FIN_SIZE, FIN_Y, MOUNT_Z
 from sim.cameras import (
     FAR,
     FISHEYE_PINHOLE_HALF_FOV_DEG,
@@ -65,6 +64,7 @@ from sim.cameras import (
     HAND_EYE_POS,
 )
 from sim.config import SimConfig
+from sim.geometry import BODY_SIZE, FIN_SIZE, FIN_Y, MOUNT_Z
 from sim.piper import flange_pose
 from sim.platform import HOME_Q
 from sim.scenarios.base import EpisodeStart, Scenario, register

@@ -94,7 +94,7 @@ def box_centre_in_view(env: Any, cam: str, pose: np.ndarray) -> np.ndarray | Non
     What the former image-space panel of `target_occlusion` covered: the reference that shows
     how strongly an occluder that follows the target correlates with it.
     """
-    from sim.assets.make_urdf import BODY_SIZE, FIN_SIZE
+    from sim.geometry import BODY_SIZE, FIN_SIZE
 
     x, y, z, yaw = pose
     hx, hy = BODY_SIZE[0] / 2, BODY_SIZE[1] / 2

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import sim
-from sim.assets.make_urdf import BODY_SIZE, FIN_SIZE, FINGER_FORCE, FINGER_SIZE, MOUNT_Z
 from sim.config import SimConfig
 from sim.expert import ScriptedExpert, grasp_rotation
+from sim.geometry import BODY_SIZE, FIN_SIZE, FINGER_FORCE, FINGER_SIZE, MOUNT_Z
 from sim.grasp import FinFrame, GraspRule, PadContact, check_grasp
 from sim.kinematics import solve_ik
 from sim.platform import FINGER_FRICTION, TOOL_FROM_FLANGE, Platform

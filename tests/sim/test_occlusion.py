@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import sim
-from sim.assets.make_urdf import BODY_SIZE
 from sim.expert import ScriptedExpert
+from sim.geometry import BODY_SIZE
 from sim.scenarios.occlusion import HAND_EYE_APPROACH_HIDDEN, TargetOcclusionParams
 from sim.scenarios.visibility import box_centre_in_view, inspect_target, target_visibility
 

@@ -27,6 +27,7 @@ import numpy as np
 import psutil
 
 from corract.config import REPO_ROOT, load_params
+from corract.data.atomic import write_json
 from corract.data.dataset import PairsDataModule
 from corract.data.ingest import ingest
 from corract.data.pairs import build_pairs
@@ -175,10 +176,7 @@ def main() -> None:
             f"{name}: {r['samples_per_s']} samples/s (target {need}), "
             f"peak {r['peak_rss_main_mb']} MB"
         )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp_out = args.out.with_name(f".{args.out.name}.tmp-{os.getpid()}")
-    tmp_out.write_text(json.dumps(results, indent=2) + "\n")
-    os.replace(tmp_out, args.out)
+    write_json(args.out, results)
 
 
 if __name__ == "__main__":

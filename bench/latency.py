@@ -38,6 +38,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from corract.config import load_params  # noqa: E402
+from corract.data.atomic import write_json  # noqa: E402
 from corract.policies import make_policy  # noqa: E402
 from corract.policies.summary import dummy_observation, features_from_params  # noqa: E402
 
@@ -226,10 +227,7 @@ def main(argv: list[str] | None = None) -> int:
             "corract_over_half_period": results["corract"]["cpu_median_ms"] / (period / 2),
             "met": cpu_ratio <= 1.3 and results["corract"]["cpu_median_ms"] <= period / 2,
         }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.name}.tmp")
-    tmp.write_text(json.dumps(out, indent=2))
-    os.replace(tmp, args.out)
+    write_json(args.out, out)
     print(json.dumps({k: out.get(k) for k in ("targets", "targets_cpu_time")}, indent=2))
     return 0
 

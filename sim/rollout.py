@@ -12,7 +12,6 @@ the rate squared (see `sim.task`), so values are only comparable at the same `co
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -21,6 +20,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from corract.data.atomic import atomic_file
 from sim.config import CAMERA_NAMES, JOINT_NAMES
 
 METRIC_JOINTS: tuple[str, ...] = JOINT_NAMES[:6]
@@ -134,17 +134,13 @@ def write_video(path: str | os.PathLike, frames: Sequence[np.ndarray], fps: floa
     if path.suffix.lower() != ".mp4":
         raise ValueError(f"{path}: video path must end in .mp4")
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".mp4", dir=path.parent, prefix=f".{path.stem}.")
-    os.close(fd)
-    try:
-        # macro_block_size=1 keeps the exact frame size (all our sizes are even, as yuv420p needs)
-        with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=1) as writer:
-            for frame in frames:
-                writer.append_data(np.ascontiguousarray(frame))
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    # macro_block_size=1 keeps the exact frame size (all our sizes are even, as yuv420p needs)
+    with (
+        atomic_file(path, keep_suffix=True) as tmp,
+        imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=1) as writer,
+    ):
+        for frame in frames:
+            writer.append_data(np.ascontiguousarray(frame))
     return path
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -38,8 +39,8 @@ def remove_stale_temps(target: Path) -> list[Path]:
     for p in target.parent.iterdir():
         if not p.name.startswith(prefix):
             continue
-        pid = p.name[len(prefix) :].split("-")[0]
-        if pid.isdigit() and _pid_alive(int(pid)) and int(pid) != os.getpid():
+        pid = re.match(r"\d*", p.name[len(prefix) :]).group()  # tmp-<pid>[-old][.suffix]
+        if pid and _pid_alive(int(pid)) and int(pid) != os.getpid():
             continue
         shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
         removed.append(p)
@@ -73,13 +74,18 @@ def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def atomic_file(target: str | os.PathLike) -> Iterator[Path]:
+def atomic_file(target: str | os.PathLike, keep_suffix: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside `target`; on success it replaces `target`, on error it is
-    removed (so a reader never sees a half-written file)."""
+    removed (so a reader never sees a half-written file).
+
+    keep_suffix: the temporary name ends in the target's suffix (for writers that pick a format
+    by extension, such as ffmpeg).
+    """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temps(target)
-    tmp = target.with_name(f"{_temp_prefix(target)}{os.getpid()}")
+    suffix = target.suffix if keep_suffix else ""
+    tmp = target.with_name(f"{_temp_prefix(target)}{os.getpid()}{suffix}")
     try:
         yield tmp
         os.replace(tmp, target)

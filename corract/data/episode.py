@@ -30,6 +30,8 @@ from typing import Any
 import h5py
 import numpy as np
 
+from corract.data.atomic import atomic_file
+
 EPISODE_GLOB = "episode_*.hdf5"
 STATE_FIELDS = ("qpos", "qvel", "effort")  # under /observations
 OPTIONAL_FIELDS = ("qvel", "effort")
@@ -109,8 +111,7 @@ def write_episode(
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
+    with atomic_file(path) as tmp:
         with h5py.File(tmp, "w", track_order=True) as f:
             f.attrs["fps"] = float(fps)
             f.attrs["sim"] = bool(sim)
@@ -147,9 +148,6 @@ def write_episode(
                 )
             f.create_dataset("action", data=np.asarray(action, dtype=np.float32), track_times=False)
         validate_episode(tmp, display_path=path)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 

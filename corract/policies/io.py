@@ -10,6 +10,7 @@ from typing import Any
 import torch
 
 from corract.config import InferenceConfig
+from corract.data.atomic import atomic_file
 from corract.policies.base import Policy, PolicyFeatures, make_policy
 from corract.schema import ConfigError, build
 from corract.torchio import load_weights_only
@@ -43,13 +44,8 @@ def policy_payload(policy: Policy, extra: dict | None = None) -> dict[str, Any]:
 def save_policy(policy: Policy, path: str | os.PathLike, extra: dict | None = None) -> Path:
     """Write `policy` to `path` atomically (temporary file in the same folder, then rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
+    with atomic_file(path) as tmp:
         torch.save(policy_payload(policy, extra), tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -140,6 +140,7 @@ def make_logger(params: Params, policy: str, kind: str = "train") -> Any:
         experiment_name=EXPERIMENT,
         run_name=run_name(kind, policy, params.profile, params.seed),
         tracking_uri=uri,
+        tags=run_tags(params, kind, policy),
         log_model=False,  # the policy checkpoint is logged explicitly by `log_result`
     )
 
@@ -152,3 +153,111 @@ def log_result(logger: Any, metrics: dict[str, Any], files: list[Path]) -> None:
             client.log_metric(run_id, f"final/{key}", float(value))
     for path in files:
         client.log_artifact(run_id, str(path))
+
+
+def _dvc_ancestor() -> str | None:
+    """`<pid>-<start time>` of the `dvc` process this command runs under (one `dvc repro`), if any.
+
+    DVC starts each stage's command in a shell of its own process; every stage of one `dvc
+    repro` therefore shares this ancestor, and no other run does (the start time makes a reused
+    pid distinct).
+    """
+    import psutil
+
+    try:
+        proc = psutil.Process().parent()
+        while proc is not None:
+            cmd = proc.cmdline()
+            if any(Path(part).name == "dvc" for part in cmd[:2]):
+                return f"{proc.pid}-{int(proc.create_time())}"
+            proc = proc.parent()
+    except (psutil.Error, OSError):
+        return None
+    return None
+
+
+def pipeline_run_id() -> str:
+    """The id shared by every run of one pipeline invocation (the `corract.pipeline_run` tag).
+
+    In order: `CORRACT_PIPELINE_RUN` (set it to group runs yourself, e.g. a sweep or a cluster
+    job), the experiment of `dvc exp run` (`DVC_EXP_NAME`, set by DVC), the `dvc repro` process
+    the stage runs under, else this process alone.
+    """
+    if env := os.environ.get("CORRACT_PIPELINE_RUN"):
+        return env
+    if exp := os.environ.get("DVC_EXP_NAME"):
+        return f"exp-{exp}"
+    if dvc := _dvc_ancestor():
+        return f"dvc-{dvc}"
+    import psutil
+
+    return f"proc-{os.getpid()}-{int(psutil.Process().create_time())}"
+
+
+def run_tags(params: Params, kind: str, policy: str) -> dict[str, str]:
+    """Tags every corract run carries, so runs can be filtered and grouped in `mlflow ui`."""
+    tags = {
+        "corract.kind": kind,
+        "corract.policy": policy,
+        "corract.profile": params.profile,
+        "corract.pipeline_run": pipeline_run_id(),
+        "mlflow.source.git.commit": git_commit() or "unknown",
+    }
+    for env, tag in (
+        ("DVC_STAGE", "dvc.stage"),
+        ("DVC_EXP_NAME", "dvc.experiment"),
+        ("DVC_EXP_BASELINE_REV", "dvc.baseline_rev"),
+    ):
+        if value := os.environ.get(env):
+            tags[tag] = value
+    return tags
+
+
+def pairs_dataset(pairs: Path) -> Any:
+    """The frame-pair cache as an MLflow dataset (its path and fingerprint), for `log_input`.
+
+    The digest hashes the cache's attributes, which name the store it was built from (with that
+    store's fingerprint) and every setting that shaped it, so two runs on the same cache share it.
+    """
+    import hashlib
+    import json
+
+    from mlflow.data.meta_dataset import MetaDataset
+    from mlflow.data.sources import LocalArtifactDatasetSource
+
+    from corract.data.pairs import open_pairs
+
+    attrs = dict(open_pairs(pairs).attrs)
+    digest = hashlib.sha256(json.dumps(attrs, sort_keys=True, default=str).encode()).hexdigest()
+    return MetaDataset(
+        source=LocalArtifactDatasetSource(str(Path(pairs).resolve())),
+        name=Path(pairs).name,
+        digest=digest[:16],
+    )
+
+
+def log_pairs_input(client: Any, run_id: str, pairs: Path, context: str = "training") -> None:
+    """`log_input` of the pair cache on a run of `client` (Lightning's MLFlowLogger has no
+    fluent run, so this goes through MlflowClient.log_inputs)."""
+    from mlflow.entities import DatasetInput, InputTag
+
+    entity = pairs_dataset(pairs)._to_mlflow_entity()
+    client.log_inputs(
+        run_id, datasets=[DatasetInput(entity, tags=[InputTag("mlflow.data.context", context)])]
+    )
+
+
+def system_metrics(run_id: str, uri: str) -> Any:
+    """MLflow's CPU/memory/disk monitor for `run_id` (start() / finish()); Lightning's logger
+    creates runs through the client, where `log_system_metrics=True` does not reach."""
+    from mlflow.system_metrics.system_metrics_monitor import SystemMetricsMonitor
+
+    return SystemMetricsMonitor(run_id, sampling_interval=10, tracking_uri=uri)
+
+
+# How to load a policy logged by `corract train run` (also set as the run's `corract.load` tag).
+LOAD_POLICY = (
+    "from corract.policies import load_policy; import mlflow; "
+    "policy = load_policy(mlflow.artifacts.download_artifacts(run_id=RUN_ID, "
+    "artifact_path='{name}'))"
+)

@@ -193,6 +193,8 @@ def _track(params: Any, spec: Any, metrics: dict, out: Path, train_run: str | No
     with mlflow.start_run(run_name=name):
         mlflow.set_tags(
             {
+                **tracking.run_tags(params, "eval", spec.policy),
+                "corract.scenario": spec.scenario,
                 "kind": "eval",
                 "policy": spec.policy,
                 "scenario": spec.scenario,

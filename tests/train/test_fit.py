@@ -119,6 +119,14 @@ def test_cli_run_is_tracked_and_reproduces_the_seeded_fit(
     assert {"act.ckpt", "act.json"} <= artifacts
     ckpt = client.download_artifacts(run.info.run_id, "act.ckpt", str(tmp_path / "dl"))
     assert torch.load(ckpt, weights_only=True)["policy"] == "act"
+    # tags for grouping runs; the pair cache as the run's input, with its fingerprint
+    tags = run.data.tags
+    assert tags["corract.kind"] == "train" and tags["corract.policy"] == "act"
+    assert tags["corract.profile"] == "smoke" and tags["corract.pipeline_run"].startswith("proc-")
+    assert "mlflow.source.git.commit" in tags and "corract.load" in tags
+    (inp,) = run.inputs.dataset_inputs
+    assert inp.dataset.name == pairs_path.name and len(inp.dataset.digest) == 16
+    assert inp.dataset.digest == tracking.pairs_dataset(pairs_path).digest
 
 
 def test_unknown_policy_is_a_clear_error(pairs_path, smoke_params):
@@ -176,3 +184,46 @@ def test_a_run_that_fails_is_marked_failed(tmp_path, mlflow_uri, monkeypatch):
     )
     assert run.info.status == "FAILED"
     assert not (tmp_path / "c.ckpt").exists()
+
+
+def test_pipeline_run_id_is_shared_by_one_invocation(monkeypatch):
+    """Every run of one `dvc exp run` (DVC_EXP_NAME) or a user-set id shares one tag; a process
+    outside DVC gets an id of its own."""
+    from pipeline import tracking
+
+    monkeypatch.delenv("CORRACT_PIPELINE_RUN", raising=False)
+    monkeypatch.delenv("DVC_EXP_NAME", raising=False)
+    alone = tracking.pipeline_run_id()
+    assert alone.startswith("proc-") and alone == tracking.pipeline_run_id()
+    monkeypatch.setenv("DVC_EXP_NAME", "sunny-gaze")
+    assert tracking.pipeline_run_id() == "exp-sunny-gaze"
+    monkeypatch.setenv("CORRACT_PIPELINE_RUN", "sweep-7")
+    assert tracking.pipeline_run_id() == "sweep-7"
+
+
+def test_stages_under_one_dvc_process_share_the_pipeline_run(tmp_path):
+    """Two commands started (through a shell, as DVC does) by one process named `dvc` report the
+    same id, which differs from a second such process's."""
+    import os
+    import subprocess
+    import sys
+
+    dvc = tmp_path / "dvc"  # stands in for the dvc executable: only its name matters
+    dvc.write_text(
+        f"#!{sys.executable}\n"
+        "import subprocess, sys\n"
+        "code = 'from pipeline import tracking; print(tracking.pipeline_run_id())'\n"
+        "for _ in range(2):\n"
+        "    subprocess.run(['sh', '-c', f'{sys.executable} -c \"{code}\"'], check=True)\n"
+    )
+    dvc.chmod(0o755)
+    env = {k: v for k, v in os.environ.items() if k not in ("CORRACT_PIPELINE_RUN", "DVC_EXP_NAME")}
+    env["PYTHONPATH"] = str(Path(__file__).resolve().parents[2])
+    runs = [
+        subprocess.run(
+            [str(dvc)], env=env, capture_output=True, text=True, check=True
+        ).stdout.split()
+        for _ in range(2)
+    ]
+    assert runs[0][0] == runs[0][1] and runs[0][0].startswith("dvc-")
+    assert runs[1][0] == runs[1][1] and runs[1][0] != runs[0][0]

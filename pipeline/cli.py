@@ -8,6 +8,7 @@ import pipeline  # noqa: F401  (telemetry defaults)
 from pipeline.commands import data, model, sim, train
 from pipeline.commands import eval as eval_cmd
 from pipeline.commands import limits as limits_cmd
+from pipeline.commands import report as report_cmd
 
 app = typer.Typer(
     help="corract: inter-frame correlation ACT on a simulated capture bench.",
@@ -20,6 +21,7 @@ app.add_typer(train.app, name="train", help="Train policies (Lightning, MLflow-t
 app.add_typer(model.app, name="model", help="Inspect policies (summary).")
 eval_cmd.register(app)
 limits_cmd.register(app)
+report_cmd.register(app)
 
 
 @app.command("params")

@@ -1,0 +1,342 @@
+"""Verdicts on the paper's claims C1-C6, computed from the eval rows with their uncertainty.
+
+Every verdict is one of: "reproduces", "does not reproduce", "inconclusive (<why>)", "not
+evaluated (<why>)". A claim made of several comparisons (C1, C2: every scenario, every baseline)
+reproduces when every comparison does; one comparison that contradicts it with confidence makes
+it "does not reproduce" (a counterexample is enough, whatever else is missing); otherwise missing
+comparisons or undecided ones make it inconclusive. Rates are compared by Newcombe's 95% interval
+of their difference (from the Wilson intervals), means by the 95% interval of their ratio.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from corract.report.load import EvalRun
+from corract.report.paper import MAIN_SCENARIOS
+from corract.report.stats import Mean, Rate, mean_interval, newcombe_difference, ratio_interval
+from corract.report.tables import joint_mean, rate
+
+REPRODUCES = "reproduces"
+NOT_REPRODUCED = "does not reproduce"
+INCONCLUSIVE = "inconclusive"
+NOT_EVALUATED = "not evaluated"
+
+FAR_FACTOR = 2.0  # C2: "far below" DP: DP's mean at least this many times corract's (95%)
+HIGH_SUCCESS = 0.8  # C4: "high success": the Monte Carlo success rate at least this (95%)
+MOSTLY = 0.5  # C6: "rather than": more than half of DP's relaxed successes fail on MASD (95%)
+
+Runs = dict[tuple[str, str], EvalRun]
+
+
+@dataclass
+class Part:
+    label: str
+    status: str
+    detail: str
+    reason: str = ""
+
+
+@dataclass
+class Verdict:
+    claim: str
+    statement: str
+    method: str
+    status: str = NOT_EVALUATED
+    reason: str = ""
+    parts: list[Part] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+    evidence: list[str] = field(default_factory=list)
+
+    @property
+    def text(self) -> str:
+        return f"{self.status} ({self.reason})" if self.reason else self.status
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "verdict": self.text}
+
+
+def compare_rates(label: str, a: Rate, b: Rate) -> Part:
+    """Part 'a's rate is higher than b's'."""
+    d, lo, hi = newcombe_difference(a, b)
+    detail = (
+        f"{a.text()} vs {b.text()}: difference {100 * d:+.1f} pp [{100 * lo:+.1f}, {100 * hi:+.1f}]"
+    )
+    if lo > 0:
+        return Part(label, REPRODUCES, detail)
+    if hi < 0:
+        return Part(label, NOT_REPRODUCED, detail)
+    overlap = a.ci[0] <= b.ci[1] and b.ci[0] <= a.ci[1]
+    return Part(
+        label,
+        INCONCLUSIVE,
+        detail,
+        "intervals overlap" if overlap else "difference's interval includes 0",
+    )
+
+
+def compare_means(label: str, high: Mean, low: Mean, factor: float = 1.0) -> Part:
+    """Part 'low's mean is below high's (by `factor` at least)': the ratio high / low > factor."""
+    r, lo, hi = ratio_interval(high, low)
+    need = f" (needed > x{factor:g})" if factor != 1.0 else ""
+    if not math.isfinite(r):
+        return Part(label, INCONCLUSIVE, f"{high.text()} vs {low.text()}", "a mean is not positive")
+    detail = f"{high.text()} vs {low.text()}: ratio x{r:.3g}{need}"
+    if not math.isfinite(lo):
+        return Part(label, INCONCLUSIVE, detail, "too few episodes for an interval")
+    detail += f" [{lo:.3g}, {hi:.3g}]"
+    if lo > factor:
+        return Part(label, REPRODUCES, detail)
+    if hi < factor:
+        return Part(label, NOT_REPRODUCED, detail)
+    return Part(label, INCONCLUSIVE, detail, "intervals overlap")
+
+
+def missing_text(items: list[str]) -> str:
+    """ "corract on standard", "corract on low_light", "dp on standard" -> "corract on standard,
+    low_light; dp on standard" (every main scenario: "on all five main scenarios")."""
+    groups: dict[str, list[str]] = {}
+    for item in items:
+        what, _, where = item.partition(" on ")
+        groups.setdefault(what, []).append(where)
+    parts = []
+    for what, where in groups.items():
+        if set(where) == set(MAIN_SCENARIOS) and len(where) == len(MAIN_SCENARIOS):
+            parts.append(f"{what} on all five main scenarios")
+        else:
+            parts.append(f"{what} on {', '.join(w for w in where if w)}" if any(where) else what)
+    return "; ".join(parts)
+
+
+def combine(v: Verdict) -> Verdict:
+    """Status and reason of a many-part claim (see the module docstring)."""
+    against = [p.label for p in v.parts if p.status == NOT_REPRODUCED]
+    undecided = [p for p in v.parts if p.status == INCONCLUSIVE]
+    if against:
+        v.status, v.reason = (
+            NOT_REPRODUCED,
+            f"contradicted by {len(against)} of {len(v.parts)}: " + ", ".join(against),
+        )
+    elif not v.parts:
+        v.status, v.reason = (
+            NOT_EVALUATED,
+            f"missing: {missing_text(v.missing)}" if v.missing else "no data",
+        )
+    elif undecided or v.missing:
+        by_reason: dict[str, list[str]] = {}
+        for p in undecided:
+            by_reason.setdefault(p.reason, []).append(p.label)
+        reasons = [f"{r}: {', '.join(labels)}" for r, labels in by_reason.items()]
+        if v.missing:
+            reasons.append(f"missing: {missing_text(v.missing)}")
+        v.status, v.reason = INCONCLUSIVE, "; ".join(reasons)
+    else:
+        v.status, v.reason = REPRODUCES, ""
+    return v
+
+
+def _need(runs: Runs, pairs: list[tuple[str, str]], v: Verdict) -> bool:
+    gone = [f"{p} on {s}" for p, s in pairs if (p, s) not in runs]
+    v.missing += [g for g in gone if g not in v.missing]
+    return not gone
+
+
+# ---------------------------------------------------------------------- C1 .. C6
+def c1(runs: Runs) -> Verdict:
+    v = Verdict(
+        "C1",
+        "corract succeeds more often than ACT and DP in all five scenarios under the MASD limits",
+        "strict success (grasp, stop, MASD J1/J2 within the limits) of corract vs each baseline "
+        "per scenario; Newcombe 95% interval of the difference above 0",
+    )
+    for s in MAIN_SCENARIOS:
+        for other in ("act", "dp"):
+            if _need(runs, [("corract", s), (other, s)], v):
+                part = compare_rates(
+                    f"{s}: corract > {other}", rate(runs[("corract", s)]), rate(runs[(other, s)])
+                )
+                v.parts.append(part)
+    return combine(v)
+
+
+def c2(runs: Runs) -> Verdict:
+    v = Verdict(
+        "C2",
+        "corract's MASD and RMS jerk are below ACT's and far below DP's",
+        f"per scenario, per-episode MASD and RMS jerk (mean over the six joints); ratio of the "
+        f"baseline's mean to corract's, 95% delta-method interval: above 1 for ACT, above "
+        f"x{FAR_FACTOR:g} for DP ('far below')",
+    )
+    for s in MAIN_SCENARIOS:
+        for other, factor in (("act", 1.0), ("dp", FAR_FACTOR)):
+            if not _need(runs, [("corract", s), (other, s)], v):
+                continue
+            for metric, name in (("masd", "MASD"), ("rms_jerk", "jerk")):
+                ours = mean_interval(joint_mean(runs[("corract", s)], metric))
+                theirs = mean_interval(joint_mean(runs[(other, s)], metric))
+                v.parts.append(
+                    compare_means(f"{s}: {name} corract < {other}", theirs, ours, factor)
+                )
+    return combine(v)
+
+
+def c3(runs: Runs) -> Verdict:
+    v = Verdict(
+        "C3",
+        "corract's trajectory clusters are tighter than ACT's",
+        "cluster divergence in end-effector space (mean distance of every predicted point from "
+        "the mean prediction for its step, time-averaged; per episode), pooled over the main "
+        "scenarios both policies ran; ratio ACT / corract, 95% interval above 1",
+    )
+    pooled: dict[str, list[np.ndarray]] = {"act": [], "corract": []}
+    for s in MAIN_SCENARIOS:
+        if not _need(runs, [("corract", s), ("act", s)], v):
+            continue
+        cols = {p: runs[(p, s)].column("divergence_ee") for p in ("act", "corract")}
+        if any(c is None for c in cols.values()):
+            v.missing.append(f"divergence_ee on {s}")
+            continue
+        for p, c in cols.items():
+            pooled[p].append(c)
+        part = compare_means(
+            f"{s}: corract tighter", mean_interval(cols["act"]), mean_interval(cols["corract"])
+        )
+        why = f" ({part.reason})" if part.reason else ""
+        v.evidence.append(f"{part.label}: {part.status}{why}; {part.detail} m")
+    if not pooled["act"]:
+        v.status = NOT_EVALUATED
+        v.reason = f"missing: {missing_text(v.missing)}" if v.missing else "no data"
+        return v
+    act, ours = (mean_interval(np.concatenate(pooled[p])) for p in ("act", "corract"))
+    part = compare_means("pooled: corract tighter", act, ours)
+    v.parts = [part]
+    v.status, v.reason = part.status, part.reason
+    return v
+
+
+def _grid_cells(run: EvalRun, threshold: float = 0.5) -> tuple[int, int]:
+    """(cells whose success rate >= threshold, cells)."""
+    by_cell = run.episodes.groupby("cell")["success"].mean()
+    return int((by_cell >= threshold).sum()), len(by_cell)
+
+
+def c4(runs: Runs) -> Verdict:
+    v = Verdict(
+        "C4",
+        "Monte Carlo: corract succeeds with high probability from nearly all arm starts",
+        f"corract's strict success over the whole Monte Carlo grid of arm starts (every cell "
+        f"weighted by its episodes); reproduces when the 95% Wilson interval lies above "
+        f"{HIGH_SUCCESS:.0%}, does not when it lies below",
+    )
+    if not _need(runs, [("corract", "monte_carlo")], v):
+        return combine(v)
+    run = runs[("corract", "monte_carlo")]
+    r = rate(run)
+    lo, hi = r.ci
+    good, cells = _grid_cells(run)
+    v.evidence.append(f"corract: {r.text()}; cells with success >= 50%: {good}/{cells}")
+    if ("act", "monte_carlo") in runs:
+        a = runs[("act", "monte_carlo")]
+        g, c = _grid_cells(a)
+        v.evidence.append(f"act (context): {rate(a).text()}; cells with success >= 50%: {g}/{c}")
+    detail = f"{r.text()} vs {HIGH_SUCCESS:.0%}"
+    if lo >= HIGH_SUCCESS:
+        v.parts.append(Part("monte_carlo", REPRODUCES, detail))
+    elif hi < HIGH_SUCCESS:
+        v.parts.append(Part("monte_carlo", NOT_REPRODUCED, detail))
+    else:
+        v.parts.append(
+            Part("monte_carlo", INCONCLUSIVE, detail, f"interval includes {HIGH_SUCCESS:.0%}")
+        )
+    return combine(v)
+
+
+def c5(runs: Runs) -> Verdict:
+    v = Verdict(
+        "C5",
+        "grayscale: corract keeps a larger successful region than ACT",
+        "the successful region is the share of the (offset x speed) grid the policy succeeds on "
+        "(with equal episodes per cell: the strict success rate over the grid); corract vs ACT "
+        "by Newcombe's 95% interval of the difference",
+    )
+    if not _need(runs, [("corract", "grayscale"), ("act", "grayscale")], v):
+        return combine(v)
+    for p in ("corract", "act"):
+        g, c = _grid_cells(runs[(p, "grayscale")])
+        v.evidence.append(f"{p}: cells with success >= 50%: {g}/{c}")
+    v.parts.append(
+        compare_rates(
+            "grayscale: corract > act",
+            rate(runs[("corract", "grayscale")]),
+            rate(runs[("act", "grayscale")]),
+        )
+    )
+    return combine(v)
+
+
+def c6(runs: Runs) -> Verdict:
+    v = Verdict(
+        "C6",
+        "DP fails by oscillation rather than by aim (relaxed vs strict success)",
+        f"pooled over DP's main scenarios: of the episodes DP grasps and stops the target in "
+        f"(relaxed success), the share that fails the MASD criterion (strict failure); "
+        f"reproduces when its 95% Wilson interval lies above {MOSTLY:.0%}",
+    )
+    present = [s for s in MAIN_SCENARIOS if ("dp", s) in runs]
+    v.missing += [f"dp on {s}" for s in MAIN_SCENARIOS if s not in present]
+    if not present:
+        return combine(v)
+    relaxed = osc = n = 0
+    for s in present:
+        e = runs[("dp", s)].episodes
+        k_r, k_o = (
+            int(e["relaxed_success"].sum()),
+            int((e["relaxed_success"] & ~e["success"]).sum()),
+        )
+        relaxed, osc, n = relaxed + k_r, osc + k_o, n + len(e)
+        v.evidence.append(
+            f"{s}: strict {Rate(int(e['success'].sum()), len(e)).text()}, relaxed "
+            f"{Rate(k_r, len(e)).text()}; lost to oscillation {k_o}"
+        )
+    r_relaxed = Rate(relaxed, n)
+    if relaxed == 0:
+        detail = f"relaxed success {r_relaxed.text()}: DP never grasps and stops the target"
+        if r_relaxed.ci[1] < MOSTLY:
+            v.parts.append(Part("dp", NOT_REPRODUCED, detail + ": its failures are by aim"))
+        else:
+            v.parts.append(Part("dp", INCONCLUSIVE, detail, "too few episodes"))
+    else:
+        share = Rate(osc, relaxed)
+        detail = (
+            f"relaxed successes failing on MASD: {share.text()}; relaxed success {r_relaxed.text()}"
+        )
+        lo, hi = share.ci
+        if lo > MOSTLY:
+            v.parts.append(Part("dp", REPRODUCES, detail))
+        elif hi < MOSTLY:
+            v.parts.append(Part("dp", NOT_REPRODUCED, detail))
+        else:
+            v.parts.append(Part("dp", INCONCLUSIVE, detail, f"interval includes {MOSTLY:.0%}"))
+    v = combine(v)
+    if (
+        v.status == INCONCLUSIVE
+        and v.missing
+        and len(v.parts) == 1
+        and v.parts[0].status != INCONCLUSIVE
+    ):
+        # the pooled test was decided on the scenarios present: say so rather than hide it
+        v.reason = (
+            f"{v.parts[0].status} on {', '.join(present)}; missing: {missing_text(v.missing)}"
+        )
+    return v
+
+
+CLAIMS = (c1, c2, c3, c4, c5, c6)
+
+
+def evaluate_claims(runs: Runs) -> list[Verdict]:
+    return [f(runs) for f in CLAIMS]

@@ -1,0 +1,99 @@
+"""Learning curves of the training runs: MLflow's metric histories, else models/<policy>.json.
+
+MLflow (the `train-<policy>-<profile>-s<seed>` runs of experiment "corract"): the step losses
+(`train/loss_step`), the validation loss (`val/loss`) and, when training evaluated closed-loop
+(`train.eval_every_epochs`), `eval/success`, each against the optimizer step. The newest run of a
+policy for the profile wins, a finished one before an unfinished one. Without a tracking store
+(or runs), models/<policy>.json gives the final values only.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from corract.report.paper import policy_order
+
+# MLflow metric -> the name in plot files and figures
+SERIES = {"train/loss_step": "train_loss", "val/loss": "val_loss", "eval/success": "eval_success"}
+
+
+@dataclass
+class Curves:
+    source: str
+    series: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = field(default_factory=dict)
+    finals: dict[str, dict[str, Any]] = field(default_factory=dict)  # models/<policy>.json
+    runs: dict[str, str] = field(default_factory=dict)  # policy -> "run name (id, status)"
+
+    @property
+    def empty(self) -> bool:
+        return not self.series and not self.finals
+
+
+def _store_exists(uri: str) -> bool:
+    from pipeline.tracking import sqlite_path
+
+    db = sqlite_path(uri)
+    return db is None or db.is_file()  # a server: ask it
+
+
+def from_mlflow(uri: str, profile: str | None, experiment: str = "corract") -> Curves:
+    """The newest training run per policy (for `profile`, if given) and its metric histories."""
+    import mlflow
+    from mlflow import MlflowClient
+
+    curves = Curves(f"MLflow {uri}, experiment {experiment}")
+    if not _store_exists(uri):
+        curves.source += " (no tracking database)"
+        return curves
+    client = MlflowClient(tracking_uri=uri)
+    if client.get_experiment_by_name(experiment) is None:
+        curves.source += " (no such experiment)"
+        return curves
+    mlflow.set_tracking_uri(uri)
+    df = mlflow.search_runs(
+        experiment_names=[experiment], filter_string="attributes.run_name LIKE 'train-%'"
+    )
+    if df.empty or "params.policy_name" not in df:
+        return curves
+    if profile and "params.profile" in df:
+        df = df[df["params.profile"] == profile]
+    df = df.assign(_finished=df["status"] == "FINISHED")
+    df = df.sort_values(["_finished", "start_time"], ascending=False)
+    for policy in policy_order(set(df["params.policy_name"].dropna())):
+        row = df[df["params.policy_name"] == policy].iloc[0]
+        curves.runs[policy] = f"{row['tags.mlflow.runName']} ({row['run_id']}, {row['status']})"
+        for key, name in SERIES.items():
+            hist = client.get_metric_history(row["run_id"], key)
+            if hist:
+                pts = sorted((m.step, m.value) for m in hist)
+                steps, values = (np.array(v, float) for v in zip(*pts, strict=True))
+                curves.series.setdefault(policy, {})[name] = (steps, values)
+    return curves
+
+
+def from_models(models_dir: Path) -> dict[str, dict[str, Any]]:
+    """models/<policy>.json of every policy trained (final losses, steps, wall time)."""
+    out = {}
+    if not models_dir.is_dir():
+        return out
+    for p in sorted(models_dir.glob("*.json")):
+        try:
+            data = json.loads(p.read_text())
+        except json.JSONDecodeError:
+            continue  # not a training summary
+        if isinstance(data, dict) and "policy" in data:
+            out[str(data["policy"])] = {**data, "file": str(p)}
+    return out
+
+
+def load_curves(uri: str | None, profile: str | None, models_dir: Path) -> Curves:
+    curves = from_mlflow(uri, profile) if uri else Curves("no tracking URI (--no-mlflow)")
+    curves.finals = from_models(models_dir)
+    if curves.finals:
+        curves.source += f"; final values from {models_dir}/<policy>.json"
+    return curves

@@ -25,6 +25,8 @@ DEFAULT_METRICS = {
     "report": (),
     "all": (),
 }
+DEFAULT_BY = {"eval": ("policy", "scenario"), "train": ("policy",), "report": ("profile",)}
+DEFAULT_BY["all"] = ()
 FILTERS = {
     "eval": "tags.kind = 'eval'",
     "train": "attributes.run_name LIKE 'train-%'",
@@ -50,11 +52,12 @@ def compare_runs(
     uri: str,
     experiment: str = "corract",
     metrics: Sequence[str] | None = None,
-    by: Sequence[str] = ("policy", "scenario"),
+    by: Sequence[str] | None = None,
     kind: str = "eval",
     latest: bool = True,
 ) -> pd.DataFrame:
-    """The comparison table (one row per group, or per run with latest=False)."""
+    """The comparison table (one row per group, or per run with latest=False); `by` and
+    `metrics` default per kind (DEFAULT_BY, DEFAULT_METRICS)."""
     import mlflow
     from mlflow import MlflowClient
 
@@ -69,6 +72,7 @@ def compare_runs(
         raise ValueError(f"--experiment: no experiment {experiment!r} at {uri}")
     mlflow.set_tracking_uri(uri)
     df = mlflow.search_runs(experiment_names=[experiment], filter_string=FILTERS[kind])
+    by = list(DEFAULT_BY[kind] if by is None else by)
     if df.empty:
         return pd.DataFrame(columns=[*by, "runs"])
     names = [m.removeprefix("metrics.") for m in (metrics or DEFAULT_METRICS[kind])]
@@ -83,7 +87,6 @@ def compare_runs(
     for m in names:
         table[m] = df[f"metrics.{m}"]
     table = table.sort_values("start", ascending=False)
-    by = list(by)
     if latest and by:
         counts = table.groupby(by, dropna=False).size().rename("runs").reset_index()
         table = table.groupby(by, dropna=False, sort=False).head(1).merge(counts, on=by)

@@ -61,7 +61,11 @@ def register(app: typer.Typer) -> None:
         metric: list[str] = typer.Option(
             None, "--metric", help="metric (repeat); default per kind"
         ),
-        by: str = typer.Option("policy,scenario", help="comma-separated tags/params to group by"),
+        by: str = typer.Option(
+            None,
+            help="tags/params to group by, comma-separated (default: policy,scenario for "
+            "eval, policy for train)",
+        ),
         kind: str = typer.Option("eval", help="eval, train, report or all"),
         all_runs: bool = typer.Option(False, "--all-runs", help="every run, not the newest"),
         tracking_uri: str = typer.Option(None, help="MLflow URI (default: the project's)"),
@@ -76,7 +80,7 @@ def register(app: typer.Typer) -> None:
             from corract.config import load_params
 
             tracking_uri = tracking.tracking_uri(load_params(params_file))
-        keys = [k.strip() for k in by.split(",") if k.strip()]
+        keys = None if by is None else [k.strip() for k in by.split(",") if k.strip()]
         table = compare_runs(tracking_uri, experiment, metric or None, keys, kind, not all_runs)
         typer.echo(format_table(table))
         if csv is not None:

@@ -1,0 +1,479 @@
+"""`corract report` and `corract compare` on synthetic eval folders written by the real writers.
+
+Every folder is made as `corract eval` makes it: `corract.evaluate.episode_row` turns a synthetic
+`corract.rollout.Trace` into a row and its kept trace, `pipeline.commands.eval._write_outputs`
+writes episodes.parquet, metrics.json and traces/. Only the first two episodes of a folder are
+rolled through episode_row (they keep traces); the others are copies of its row with the
+designed outcome (success, MASD, jerk, divergence) set, so every column is the real one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from corract.config import load_params
+from corract.evaluate import EvalSpec, episode_row, summarize
+from corract.report import ReportInputError, build_report
+from corract.report.claims import (
+    INCONCLUSIVE,
+    NOT_EVALUATED,
+    NOT_REPRODUCED,
+    REPRODUCES,
+    compare_rates,
+    evaluate_claims,
+    missing_text,
+)
+from corract.report.load import load_eval_dir
+from corract.report.stats import Rate, mean_interval, newcombe_difference, ratio_interval, t95
+from corract.rollout import Trace
+from pipeline.commands.eval import _write_outputs
+from sim.config import JOINT_NAMES, SimConfig
+from sim.platform import HOME_Q
+
+MAIN = ("standard", "low_light", "camera_occlusion", "target_occlusion", "target_maneuver")
+N = 20  # episodes per main scenario
+# designed per policy: strict successes, relaxed successes (per main scenario), MASD / jerk scale,
+# prediction noise (cluster divergence) and action noise
+DESIGN = {
+    "corract": {"strict": 18, "relaxed": 19, "masd": 0.05, "jerk": 2.0, "div": 0.002},
+    "act": {"strict": 6, "relaxed": 8, "masd": 0.08, "jerk": 3.0, "div": 0.004},
+    "dp": {"strict": 0, "relaxed": 10, "masd": 2.0, "jerk": 30.0, "div": 0.01},
+}
+# Monte Carlo: corract 2 episodes per cell, 2 failures of 50; act 1 per cell, 5 of 25 succeed.
+# Grayscale (1 per cell): corract succeeds on cells 0..14 (15/20), act on 0..2 (3/20).
+JOINT_WEIGHTS = np.array([1.0, 1.2, 0.8, 0.6, 0.7, 0.9])  # MASD/jerk of joint j = scale * w_j
+
+
+@pytest.fixture(scope="module")
+def model():
+    from corract.spacecraft import ArmModel
+    from sim.assets import make_urdf
+
+    return ArmModel.from_urdf(Path(make_urdf.HERE) / "piper_x.urdf")
+
+
+def _trace(rng: np.random.Generator, noise: float, success: bool, relaxed: bool, masd, jerk):
+    """A 30-step synthetic episode: a smooth reach, chunks predicted around it, a grasp at 20."""
+    T, k = 30, 5
+    q0 = np.r_[HOME_Q, 0.05]
+    path = q0 + np.linspace(0, 1, T + k)[:, None] * np.r_[0.2, 0.1, -0.1, 0, 0, 0, -0.04]
+    tr = Trace()
+    tr.qpos = [path[0], *path[1 : T + 1]]
+    tr.actions = [path[t + 1] for t in range(T)]
+    tr.effort = [rng.normal(0, 1, 7) for _ in range(T)]
+    tr.grasped = [relaxed and t >= 20 for t in range(T)]
+    tr.chunks = [(t, path[t + 1 : t + 1 + k] + rng.normal(0, noise, (k, 7))) for t in range(T)]
+    tr.steps, tr.wall_seconds = T, 1.5
+    tr.info = {
+        "is_success": success,
+        "relaxed_success": relaxed,
+        "grasped": relaxed,
+        "target_speed": 0.0 if relaxed else 0.01,
+        "target_lost": False,
+        "masd": dict(zip(JOINT_NAMES[:6], masd, strict=True)),
+        "rms_jerk": dict(zip(JOINT_NAMES[:6], jerk, strict=True)),
+    }
+    return tr
+
+
+def write_eval_dir(root: Path, model, policy: str, scenario: str, outcomes: list[dict]) -> Path:
+    """One eval folder; `outcomes`: per episode {cell, seed, success, relaxed, masd, jerk, div}."""
+    rng = np.random.default_rng(len(policy) * 100 + len(scenario))
+    spec = EvalSpec(
+        policy=policy,
+        checkpoint=None,
+        scenario=scenario,
+        cells=tuple(sorted({o["cell"] for o in outcomes})),
+        seeds=tuple(sorted({o["seed"] for o in outcomes})),
+        sim=SimConfig(),
+        gap=1,
+        latency_ms=20.0,
+        keep_traces=2,
+        record=0,
+    )
+    results, rows = [], []
+    base_row = None
+    for i, o in enumerate(outcomes):
+        cell = None if o["cell"] < 0 else o["cell"]
+        if i < spec.keep_traces:
+            tr = _trace(rng, o["div"], o["success"], o["relaxed"], o["masd"], o["jerk"])
+            row, extra = episode_row(spec, tr, model, cell, o["seed"])
+            base_row = base_row or dict(row)
+        else:
+            row, extra = dict(base_row), None
+            row.update(cell=o["cell"], seed=o["seed"], success=o["success"])
+            row.update(relaxed_success=o["relaxed"], grasped=o["relaxed"], stopped=o["relaxed"])
+            for j, m, g in zip(JOINT_NAMES[:6], o["masd"], o["jerk"], strict=True):
+                row[f"masd_{j}"], row[f"rms_jerk_{j}"] = float(m), float(g)
+        row["divergence_ee"] = o["div"]  # the designed value (a trace's own is near it)
+        row["latency_source"] = "test"
+        rows.append(row)
+        results.append({"row": row, "trace": extra, "frames": []})
+    metrics = {"policy": policy, "scenario": scenario, "profile": "smoke", "workers": 2}
+    metrics |= summarize(rows)
+    out = root / f"{policy}-{scenario}"
+    out.mkdir(parents=True)
+    _write_outputs(out, spec, results, rows, metrics)
+    return out
+
+
+def episode_scales(strict: int, relaxed: int) -> np.ndarray:
+    """MASD scale per episode: 1 + 0.01 i, and 5x for a relaxed success that fails strictly (its
+    MASD must break the J1 limit, as the bench's rule has it)."""
+    i = np.arange(N)
+    return (1.0 + 0.01 * i) * np.where((i >= strict) & (i < relaxed), 5.0, 1.0)
+
+
+def main_outcomes(policy: str, strict: int, relaxed: int, masd: float, jerk: float, div: float):
+    out = []
+    for i, g in enumerate(episode_scales(strict, relaxed)):
+        f = 1.0 + 0.01 * i
+        out.append(
+            {
+                "cell": -1,
+                "seed": 100 + i,
+                "success": i < strict,
+                "relaxed": i < relaxed,
+                "masd": masd * g * JOINT_WEIGHTS,
+                "jerk": jerk * f * JOINT_WEIGHTS,
+                "div": div * f,
+            }
+        )
+    return out
+
+
+def grid_outcomes(cells: int, per_cell: int, ok, d: dict):
+    out = []
+    for c in range(cells):
+        for s in range(per_cell):
+            good = ok(c, s)
+            m = d["masd"] * JOINT_WEIGHTS
+            out.append(
+                {
+                    "cell": c,
+                    "seed": 100 + s,
+                    "success": good,
+                    "relaxed": good,
+                    "masd": m,
+                    "jerk": d["jerk"] * JOINT_WEIGHTS,
+                    "div": d["div"],
+                }
+            )
+    return out
+
+
+@pytest.fixture(scope="module")
+def eval_dir(tmp_path_factory, model) -> Path:
+    root = tmp_path_factory.mktemp("eval")
+    for policy, d in DESIGN.items():
+        for s in MAIN:
+            oc = main_outcomes(policy, d["strict"], d["relaxed"], d["masd"], d["jerk"], d["div"])
+            write_eval_dir(root, model, policy, s, oc)
+    mc = {"corract": (2, lambda c, s: c * 2 + s >= 2), "act": (1, lambda c, s: c < 5)}
+    gray = {"corract": lambda c, s: c < 15, "act": lambda c, s: c < 3}
+    for policy in ("corract", "act"):
+        per, ok = mc[policy]
+        write_eval_dir(
+            root, model, policy, "monte_carlo", grid_outcomes(25, per, ok, DESIGN[policy])
+        )
+        write_eval_dir(
+            root, model, policy, "grayscale", grid_outcomes(20, 1, gray[policy], DESIGN[policy])
+        )
+    (root / ".act-standard.tmp-99999").mkdir()  # an interrupted eval: skipped
+    return root
+
+
+@pytest.fixture(scope="module")
+def smoke():
+    return load_params(profile="smoke")
+
+
+@pytest.fixture(scope="module")
+def tracking(tmp_path_factory) -> str:
+    db = tmp_path_factory.mktemp("mlflow") / "mlflow.db"
+    return f"sqlite:///{db}"
+
+
+@pytest.fixture(scope="module")
+def report(eval_dir, smoke, tracking, tmp_path_factory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("rep") / "report"
+    models = tmp_path_factory.mktemp("models")
+    (models / "act.json").write_text(json.dumps({"policy": "act", "train_loss": 0.3, "steps": 9}))
+    summary = build_report(eval_dir, out, smoke, models_dir=models, tracking_uri=tracking)
+    return out, summary
+
+
+# ---------------------------------------------------------------------- statistics
+def test_intervals_match_known_values():
+    lo, hi = Rate(18, 20).ci
+    assert (round(lo, 4), round(hi, 4)) == (0.6990, 0.9721)
+    # Newcombe (1998) table II example: 56/70 vs 48/80 -> 0.2 [0.0524, 0.3339]
+    d, lo, hi = newcombe_difference(Rate(56, 70), Rate(48, 80))
+    assert (round(d, 4), round(lo, 4), round(hi, 4)) == (0.2, 0.0524, 0.3339)
+    assert (t95(2), t95(19)) == (4.303, 2.093)
+    assert abs(t95(31) - 2.0395) < 1e-4 and abs(t95(60) - 2.0003) < 1e-4
+    m = mean_interval([1.0, 2.0, 3.0, np.nan])
+    assert m.n == 3 and m.mean == 2.0 and abs(m.ci[1] - (2 + 4.303 / math.sqrt(3))) < 1e-9
+    r, lo, hi = ratio_interval(mean_interval([2.0, 2.2, 1.8]), mean_interval([1.0, 1.1, 0.9]))
+    assert abs(r - 2.0) < 1e-12 and lo < 2.0 < hi
+    assert math.isnan(ratio_interval(mean_interval([1.0]), mean_interval([1.0, 2.0]))[1])
+
+
+def test_rate_comparison_verdicts():
+    assert compare_rates("x", Rate(18, 20), Rate(6, 20)).status == REPRODUCES
+    assert compare_rates("x", Rate(4, 20), Rate(16, 20)).status == NOT_REPRODUCED
+    p = compare_rates("x", Rate(10, 20), Rate(9, 20))
+    assert (p.status, p.reason) == (INCONCLUSIVE, "intervals overlap")
+
+
+def test_missing_text_groups_by_policy():
+    items = [f"corract on {s}" for s in MAIN] + ["dp on standard", "dp on grayscale"]
+    assert missing_text(items) == "corract on all five main scenarios; dp on standard, grayscale"
+
+
+# ---------------------------------------------------------------------- tables
+def test_success_table_equals_hand_computed(report):
+    out, _ = report
+    t = pd.read_csv(out / "success.csv")
+    assert len(t) == 3 * 5 + 2 * 2
+    r = t[(t.scenario == "standard") & (t.policy == "corract")].iloc[0]
+    assert (r.episodes, r.success, r.relaxed) == (20, 18, 19)
+    assert r.success_pct == pytest.approx(90.0)
+    assert (r.success_lo_pct, r.success_hi_pct) == pytest.approx((69.90, 97.21), abs=0.01)
+    assert r.paper_success_pct == 96.0
+    dp = t[(t.scenario == "target_maneuver") & (t.policy == "dp")].iloc[0]
+    assert (dp.success_pct, dp.relaxed_pct, dp.paper_relaxed_pct) == (0.0, 50.0, 23.0)
+    assert math.isnan(dp.paper_success_pct)  # the paper gives DP's relaxed rate only
+    mc = t[(t.scenario == "monte_carlo") & (t.policy == "corract")].iloc[0]
+    assert (mc.episodes, mc.success) == (50, 48)
+    assert list(t.scenario.unique()) == [*MAIN, "monte_carlo", "grayscale"]
+    assert list(t.policy.unique()) == ["corract", "act", "dp"]
+    md = (out / "success.md").read_text()
+    assert "| standard | corract | 20 | 90.0 [69.9, 97.2] | 96.0 | 95.0 [76.4, 99.1] | - |" in md
+
+
+def test_oscillation_table_equals_hand_computed(report):
+    out, _ = report
+    t = pd.read_csv(out / "oscillation.csv")
+    r = t[(t.scenario == "low_light") & (t.policy == "act")].iloc[0]
+    f = 1 + 0.01 * np.arange(N)  # jerk scales
+    g = f * np.r_[np.ones(6), 5.0, 5.0, np.ones(12)]  # MASD: act's relaxed-only 6, 7 are 5x
+    assert r.masd_mean == pytest.approx(0.08 * JOINT_WEIGHTS.mean() * g.mean())
+    assert r.masd_j1 == pytest.approx(0.08 * 1.0 * g.mean())
+    assert r.masd_j2 == pytest.approx(0.08 * 1.2 * g.mean())
+    assert r.jerk_mean == pytest.approx(3.0 * JOINT_WEIGHTS.mean() * f.mean())
+    per_episode = 0.08 * JOINT_WEIGHTS.mean() * g
+    half = t95(N - 1) * per_episode.std(ddof=1) / math.sqrt(N)
+    assert (r.masd_lo, r.masd_hi) == pytest.approx((r.masd_mean - half, r.masd_mean + half))
+    assert (r.paper_masd, r.paper_jerk, r.control_hz) == (0.259, 10.42, 10.0)
+
+
+def test_summary_and_plot_data(report):
+    out, summary = report
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk == summary
+    assert summary["results"]["corract"]["standard"]["success"] == pytest.approx(0.9)
+    assert summary["results"]["dp"]["standard"]["relaxed_success"] == pytest.approx(0.5)
+    assert summary["missing"] == "dp on monte_carlo, grayscale"
+    assert "disagrees with MASD limits" not in (out / "REPORT.md").read_text()
+    plots = pd.read_csv(out / "plots" / "success.csv")
+    assert plots.label.iloc[0] == "standard/corract" and plots.strict_pct.iloc[0] == 90.0
+    cells = pd.read_csv(out / "plots" / "grid_cells.csv")
+    gray = cells[(cells.scenario == "grayscale") & (cells.policy == "act")]
+    assert len(gray) == 20 and gray.success_rate.sum() == 3
+    assert {"lateral_offset", "speed", "dq1", "dq2"} <= set(cells.columns)
+
+
+# ---------------------------------------------------------------------- verdicts
+def test_reproducing_design_reproduces_every_claim(report):
+    out, summary = report
+    assert summary["claims"] == {f"C{i}": REPRODUCES for i in range(1, 7)}, summary["claims"]
+    text = (out / "REPORT.md").read_text()
+    assert "**Verdict: reproduces.**" in text
+    claims = json.loads((out / "claims.json").read_text())
+    c1 = next(c for c in claims if c["claim"] == "C1")
+    assert len(c1["parts"]) == 10 and all(p["status"] == REPRODUCES for p in c1["parts"])
+
+
+def test_claims_follow_the_data(eval_dir):
+    """The same folders with outcomes changed in memory: verdicts are computed, not written."""
+    runs, _ = load_eval_dir(eval_dir)
+    e = runs[("corract", "target_occlusion")].episodes
+    e["success"] = np.arange(N) < 3  # corract 3/20 vs act 6/20: not yet a contradiction
+    v = {x.claim: x for x in evaluate_claims(runs)}
+    assert v["C1"].status == INCONCLUSIVE and "target_occlusion" in v["C1"].reason
+    e["success"] = False  # 0/20 vs dp 0/20: tie, and vs act 6/20 -> contradicted
+    runs[("act", "target_occlusion")].episodes["success"] = np.arange(N) < 12
+    v = {x.claim: x for x in evaluate_claims(runs)}
+    assert v["C1"].status == NOT_REPRODUCED
+    assert v["C1"].reason.startswith("contradicted by 1 of 10: target_occlusion: corract > act")
+    # DP without relaxed successes fails by aim
+    for s in MAIN:
+        runs[("dp", s)].episodes["relaxed_success"] = False
+    assert {x.claim: x for x in evaluate_claims(runs)}["C6"].status == NOT_REPRODUCED
+    # corract's MASD above ACT's in one scenario
+    runs[("corract", "standard")].episodes[[f"masd_j{i}" for i in range(1, 7)]] *= 10.0
+    c2 = {x.claim: x for x in evaluate_claims(runs)}["C2"]
+    assert c2.status == NOT_REPRODUCED and "standard: MASD corract < act" in c2.reason
+
+
+def test_missing_data_and_a_contradiction(tmp_path, model, smoke):
+    """Two folders only: C1 is contradicted by the one scenario there; the rest not evaluated."""
+    root = tmp_path / "eval"
+    write_eval_dir(root, model, "corract", "standard", main_outcomes("corract", 4, 5, 0.1, 1, 0.01))
+    write_eval_dir(root, model, "act", "standard", main_outcomes("act", 16, 16, 0.05, 1, 0.001))
+    dp = main_outcomes("dp", 1, 1, 2.0, 30, 0.01)  # success despite MASD 2 rad/s^2 > 0.178
+    write_eval_dir(root, model, "dp", "standard", dp)
+    (root / "notes").mkdir()  # no episodes.parquet: skipped with a note
+    out = tmp_path / "report"
+    s = build_report(root, out, smoke, models_dir=tmp_path / "none")
+    assert s["claims"]["C1"].startswith(NOT_REPRODUCED)
+    assert s["claims"]["C2"].startswith(NOT_REPRODUCED)  # corract 2x ACT's MASD
+    assert s["claims"]["C3"].startswith(NOT_REPRODUCED)  # 10x ACT's divergence
+    for c in ("C4", "C5"):
+        assert s["claims"][c].startswith(f"{NOT_EVALUATED} (missing: "), s["claims"][c]
+    assert "corract on monte_carlo" in s["claims"]["C4"]
+    # one DP relaxed success, not lost to MASD: 0/1 [0, 79%] includes 50%
+    assert s["claims"]["C6"] == (
+        "inconclusive (interval includes 50%: dp; missing: dp on low_light, camera_occlusion, "
+        "target_occlusion, target_maneuver)"
+    )
+    text = (out / "REPORT.md").read_text()
+    assert "but not found: " in text and "corract on low_light" in text
+    assert "no episodes.parquet" in text
+    assert "dp-standard: strict success of 1 of 20 episodes disagrees with MASD limits" in text
+    assert "Not drawn: no policy ran grayscale." in text
+    assert (out / "figures" / "radar.png").is_file() and (
+        out / "figures" / "clusters.png"
+    ).is_file()
+
+
+# ---------------------------------------------------------------------- figures, MLflow
+def test_figures_are_written_and_logged(report, tracking):
+    import mlflow
+
+    out, _ = report
+    figs = sorted(p.name for p in (out / "figures").iterdir())
+    for name in ("radar", "monte_carlo_map", "grayscale_map", "torque_closure"):
+        assert f"{name}.png" in figs and f"{name}.svg" in figs
+    for name in ("clusters", "reaction_torque", "learning_curves"):
+        assert f"{name}.png" in figs
+    assert (out / "plots" / "divergence_corract.csv").is_file()
+    client = mlflow.MlflowClient(tracking_uri=tracking)
+    run = client.search_runs(
+        [client.get_experiment_by_name("corract").experiment_id], "tags.kind = 'report'"
+    )[0]
+    assert run.data.metrics["success/corract/standard"] == pytest.approx(0.9)
+    logged = {a.path for a in client.list_artifacts(run.info.run_id, "figures")}
+    assert "figures/radar.png" in logged and "figures/clusters.png" in logged
+
+
+# ---------------------------------------------------------------------- bad inputs
+def test_bad_parquet_fails_clearly_and_writes_nothing(
+    eval_dir, tmp_path, smoke, monkeypatch, capsys
+):
+    import shutil
+    import sys
+
+    from pipeline.cli import main
+
+    root = tmp_path / "eval"
+    shutil.copytree(eval_dir / "act-standard", root / "act-standard")
+    shutil.copytree(eval_dir / "corract-standard", root / "corract-standard")
+    bad = root / "corract-standard" / "episodes.parquet"
+    pd.read_parquet(bad).drop(columns=["masd_j2"]).to_parquet(bad)
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / "REPORT.md").write_text("the previous report\n")
+    with pytest.raises(ReportInputError, match=r"corract-standard/episodes.parquet.*'masd_j2'"):
+        build_report(root, out, smoke)
+    argv = ["corract", "report", "--eval-dir", str(root), "--out", str(out), "--no-mlflow"]
+    monkeypatch.setattr(sys, "argv", [*argv, "--profile", "smoke"])
+    with pytest.raises(SystemExit) as exit_:
+        main()
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "episodes.parquet: missing required column(s) ['masd_j2']" in err
+    assert "Traceback" not in err
+    assert (out / "REPORT.md").read_text() == "the previous report\n"  # untouched
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no temporaries
+
+
+def test_other_bad_inputs_are_named(eval_dir, tmp_path, smoke):
+    import shutil
+
+    root = tmp_path / "eval"
+    shutil.copytree(eval_dir / "act-standard", root / "act-standard")
+    path = root / "act-standard" / "episodes.parquet"
+    df = pd.read_parquet(path)
+    df.assign(success="yes").to_parquet(path)
+    with pytest.raises(ReportInputError, match="column 'success': expected booleans"):
+        load_eval_dir(root)
+    df.to_parquet(path)
+    shutil.copytree(root / "act-standard", root / "act-standard-again")
+    with pytest.raises(ReportInputError, match="as does"):
+        load_eval_dir(root)
+    shutil.rmtree(root / "act-standard-again")
+    trace = next((root / "act-standard" / "traces").iterdir())
+    trace.write_bytes(b"not a zip")
+    with pytest.raises(ReportInputError, match=f"{trace.name}: cannot read trace"):
+        build_report(root, tmp_path / "report", smoke)
+    assert not (tmp_path / "report").exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+    with pytest.raises(FileNotFoundError):
+        load_eval_dir(tmp_path / "nowhere")
+
+
+# ---------------------------------------------------------------------- compare
+def test_compare_tables_mlflow_runs(tracking, tmp_path):
+    """On the module's store (one SQLite schema migration per module: several seconds here);
+    the report run logged there is not an eval run."""
+    import mlflow
+
+    from corract.report.compare import compare_runs, format_table
+    from pipeline.tracking import ensure_experiment
+
+    uri = tracking
+    ensure_experiment(uri)
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_experiment("corract")
+    for policy, scenario, rate in (
+        ("act", "standard", 0.2),
+        ("corract", "standard", 0.5),
+        ("corract", "standard", 0.9),  # newer: shown
+        ("corract", "low_light", 0.7),
+    ):
+        with mlflow.start_run(run_name=f"eval-{policy}-{scenario}-smoke"):
+            mlflow.set_tags({"kind": "eval", "policy": policy, "scenario": scenario})
+            mlflow.log_metrics({"success_rate": rate, "mean_masd_all_joints": rate / 10})
+    with mlflow.start_run(run_name="train-act-smoke-s0"):
+        mlflow.log_params({"policy_name": "act"})
+        mlflow.log_metric("final/val_loss", 0.5)
+    t = compare_runs(uri, metrics=["success_rate", "metrics.mean_masd_all_joints"])
+    cols = ["policy", "scenario", "runs", "run", "success_rate", "mean_masd_all_joints"]
+    assert list(t.columns) == cols
+    assert t.iloc[0].tolist() == ["act", "standard", 1, "eval-act-standard-smoke", 0.2, 0.02]
+    assert t[["policy", "scenario"]].values.tolist()[1:] == [
+        ["corract", "low_light"],
+        ["corract", "standard"],
+    ]
+    row = t[(t.policy == "corract") & (t.scenario == "standard")].iloc[0]
+    assert (row.runs, row.success_rate) == (2, 0.9)
+    assert len(compare_runs(uri, metrics=["success_rate"], latest=False)) == 4
+    train = compare_runs(uri, kind="train", metrics=["final/val_loss"])
+    assert train.to_dict("records") == [
+        {"policy": "act", "runs": 1, "run": "train-act-smoke-s0", "final/val_loss": 0.5}
+    ]
+    assert "corract" in format_table(t)
+    with pytest.raises(ValueError, match="no metric"):
+        compare_runs(uri, metrics=["nope"])
+    with pytest.raises(ValueError, match="no tag or param 'nope'"):
+        compare_runs(uri, metrics=["success_rate"], by=["nope"])
+    with pytest.raises(FileNotFoundError):
+        compare_runs(f"sqlite:///{tmp_path / 'absent.db'}")

@@ -79,21 +79,26 @@ def compare_rates(label: str, a: Rate, b: Rate) -> Part:
     )
 
 
-def compare_means(label: str, high: Mean, low: Mean, factor: float = 1.0) -> Part:
-    """Part 'low's mean is below high's (by `factor` at least)': the ratio high / low > factor."""
+def compare_means(
+    label: str, high: Mean, low: Mean, factor: float = 1.0, names: tuple[str, str] = ("", "")
+) -> Part:
+    """Part 'low's mean is below high's (by `factor` at least)': the ratio high / low > factor.
+
+    `names`: what `high` and `low` are (e.g. ("act", "corract")), for the detail text."""
     r, lo, hi = ratio_interval(high, low)
-    need = f" (needed > x{factor:g})" if factor != 1.0 else ""
+    a, b = (f"{n} " if n else "" for n in names)
+    detail = f"{a}{high.text()} vs {b}{low.text()}"
     if not math.isfinite(r):
-        return Part(label, INCONCLUSIVE, f"{high.text()} vs {low.text()}", "a mean is not positive")
-    detail = f"{high.text()} vs {low.text()}: ratio x{r:.3g}{need}"
+        return Part(label, INCONCLUSIVE, detail, "a mean is not positive")
+    detail += f": ratio x{r:.3g}"
     if not math.isfinite(lo):
         return Part(label, INCONCLUSIVE, detail, "too few episodes for an interval")
-    detail += f" [{lo:.3g}, {hi:.3g}]"
+    detail += f" [{lo:.3g}, {hi:.3g}]" + (f", needed > x{factor:g}" if factor != 1.0 else "")
     if lo > factor:
         return Part(label, REPRODUCES, detail)
     if hi < factor:
         return Part(label, NOT_REPRODUCED, detail)
-    return Part(label, INCONCLUSIVE, detail, "intervals overlap")
+    return Part(label, INCONCLUSIVE, detail, f"ratio interval includes x{factor:g}")
 
 
 def missing_text(items: list[str]) -> str:
@@ -179,7 +184,9 @@ def c2(runs: Runs) -> Verdict:
                 ours = mean_interval(joint_mean(runs[("corract", s)], metric))
                 theirs = mean_interval(joint_mean(runs[(other, s)], metric))
                 v.parts.append(
-                    compare_means(f"{s}: {name} corract < {other}", theirs, ours, factor)
+                    compare_means(
+                        f"{s}: {name} corract < {other}", theirs, ours, factor, (other, "corract")
+                    )
                 )
     return combine(v)
 
@@ -188,7 +195,7 @@ def c3(runs: Runs) -> Verdict:
     v = Verdict(
         "C3",
         "corract's trajectory clusters are tighter than ACT's",
-        "cluster divergence in end-effector space (mean distance of every predicted point from "
+        "cluster divergence in end-effector space (m; mean distance of every predicted point from "
         "the mean prediction for its step, time-averaged; per episode), pooled over the main "
         "scenarios both policies ran; ratio ACT / corract, 95% interval above 1",
     )
@@ -202,17 +209,16 @@ def c3(runs: Runs) -> Verdict:
             continue
         for p, c in cols.items():
             pooled[p].append(c)
-        part = compare_means(
-            f"{s}: corract tighter", mean_interval(cols["act"]), mean_interval(cols["corract"])
-        )
+        act, ours = mean_interval(cols["act"]), mean_interval(cols["corract"])
+        part = compare_means(f"{s}: corract tighter", act, ours, names=("act", "corract"))
         why = f" ({part.reason})" if part.reason else ""
-        v.evidence.append(f"{part.label}: {part.status}{why}; {part.detail} m")
+        v.evidence.append(f"{part.label}: {part.status}{why}; {part.detail}")
     if not pooled["act"]:
         v.status = NOT_EVALUATED
         v.reason = f"missing: {missing_text(v.missing)}" if v.missing else "no data"
         return v
     act, ours = (mean_interval(np.concatenate(pooled[p])) for p in ("act", "corract"))
-    part = compare_means("pooled: corract tighter", act, ours)
+    part = compare_means("pooled: corract tighter", act, ours, names=("act", "corract"))
     v.parts = [part]
     v.status, v.reason = part.status, part.reason
     return v

@@ -53,9 +53,9 @@ JOINT_WEIGHTS = np.array([1.0, 1.2, 0.8, 0.6, 0.7, 0.9])  # MASD/jerk of joint j
 @pytest.fixture(scope="module")
 def model():
     from corract.spacecraft import ArmModel
-    from sim.assets import make_urdf
+    from sim.geometry import ARM_URDF
 
-    return ArmModel.from_urdf(Path(make_urdf.HERE) / "piper_x.urdf")
+    return ArmModel.from_urdf(ARM_URDF)
 
 
 def _trace(rng: np.random.Generator, noise: float, success: bool, relaxed: bool, masd, jerk):

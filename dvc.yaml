@@ -1,18 +1,25 @@
 # corract's pipeline. Every stage command is a `corract ...` call a user can also run by hand;
 # `dvc repro` runs them in order, `dvc repro pairs` stops after the data stages. Every output is
 # written under a temporary name and renamed into place, so a killed stage leaves nothing DVC
-# would accept. `profile` and the overrides `profiles.<p>.<section>` of the sections a stage reads
-# are its parameters (every profile's: DVC cannot tell which one is active, so editing another
-# profile's section of the same name reruns the stage too). Every profile lists every section,
-# possibly empty. CORRACT_PROFILE in the environment is NOT seen by DVC: change `profile:` in
-# params.yaml to switch the pipeline's profile.
+# would accept. Every command reads ./params.yaml and resolves every path against the working
+# directory, so `dvc exp run --temp` / `--queue` copies read and write their own files.
+#
+# Parameters: params.yaml is the resolved composition of conf/ (Hydra; `corract params use
+# PROFILE`, or `dvc exp run -S profile=P -S key=value`, hydra being enabled in .dvc/config). A
+# stage's `params:` are the keys its command reads that can change its outputs; read but left
+# out, as they change speed or where tracking goes, not results: data.workers (record: an
+# episode does not depend on the worker that runs it), eval.workers (evaluate: rows do not depend
+# on the worker count, tested), paths.mlflow_db (train). Stage commands pass their paths
+# explicitly, so `paths.*` are not parameters (but evaluate's latency file, found under
+# paths.bench_dir).
 #
 #   record -> ingest -> pairs -> train@{act,corract,dp} --> evaluate@{policy}-{scenario}
 #                       bench (latency per policy) ------^        limits (spacecraft)
 #
-# The MLflow run of each train stage goes to mlflow.db (not a DVC output: the tracking database is
-# shared by every stage and sweep); `corract train init-tracking` runs first so parallel stages
-# never race on creating it.
+# The MLflow run of each train stage goes to mlflow.db in the working directory (not a DVC
+# output: the tracking database is shared by every stage and sweep; a `--temp` / `--queue` copy
+# writes its own, removed with the copy, unless MLFLOW_TRACKING_URI points at one database);
+# `corract train init-tracking` runs first so parallel stages never race on creating it.
 stages:
   record:
     cmd: corract data record --out data/episodes
@@ -27,13 +34,6 @@ stages:
       - data.episodes
       - data.keep_failed
       - seed
-      - profile
-      - profiles.smoke.sim
-      - profiles.cpu.sim
-      - profiles.paper.sim
-      - profiles.smoke.data
-      - profiles.cpu.data
-      - profiles.paper.data
     outs:
       - data/episodes
   ingest:
@@ -60,16 +60,15 @@ stages:
       - data.pair_gap
       - data.chunk_size
       - data.std_min
-      - profile
-      - profiles.smoke.data
-      - profiles.cpu.data
-      - profiles.paper.data
     outs:
       - data/pairs.zarr
   train:
     matrix:
       policy: [act, corract, dp]
-    cmd: corract train init-tracking && corract train run --policy ${item.policy}
+    cmd: >-
+      corract train init-tracking &&
+      corract train run --policy ${item.policy} --pairs data/pairs.zarr
+      --out models/${item.policy}.ckpt
     deps:
       - corract/train.py
       - corract/config.py
@@ -84,19 +83,18 @@ stages:
     params:
       - train
       - policy.${item.policy}
-      - data
-      - profile
       - seed
-      # the profile overrides of these sections (every profile: DVC cannot tell which is active)
-      - profiles.smoke.train
-      - profiles.cpu.train
-      - profiles.paper.train
-      - profiles.smoke.policy
-      - profiles.cpu.policy
-      - profiles.paper.policy
-      - profiles.smoke.data
-      - profiles.cpu.data
-      - profiles.paper.data
+      - profile
+      - inference
+      - data.val_fraction
+      - data.loader_workers
+      - data.in_memory
+      - data.in_memory_max_gb
+      # the closed-loop evaluation during training (train.eval_every_epochs)
+      - data.pair_gap
+      - sim
+      - spacecraft
+      - eval.seed_offset
     outs:
       - models/${item.policy}.ckpt
       # Lightning's last.ckpt, to resume a killed run: persist keeps it across `dvc repro` (DVC
@@ -112,7 +110,7 @@ stages:
   bench:
     # inference latency per policy at the profile's sizes (random weights: latency does not
     # depend on them); evaluate models it (corract/rollout.py)
-    cmd: python bench/latency.py --profile ${profile} --out results/bench/latency_${profile}.json
+    cmd: python bench/latency.py --params params.yaml --out results/bench/latency_${profile}.json
     deps:
       - bench/latency.py
       - corract/policies
@@ -120,11 +118,13 @@ stages:
     params:
       - profile
       - policy
-      - data
+      - inference
+      - data.image_height
+      - data.image_width
+      - data.chunk_size
+      - data.correlation_camera
+      - sim.cameras
       - sim.control_hz
-      - profiles.smoke.policy
-      - profiles.cpu.policy
-      - profiles.paper.policy
     outs:
       - results/bench/latency_${profile}.json:
           cache: false
@@ -145,8 +145,8 @@ stages:
       policy: ${eval.policies}
       scenario: ${eval.scenarios}
     cmd: >-
-      corract eval --policy ${item.policy} --scenario ${item.scenario}
-      --out results/eval/${item.policy}-${item.scenario}
+      corract eval --policy ${item.policy} --checkpoint models/${item.policy}.ckpt
+      --scenario ${item.scenario} --out results/eval/${item.policy}-${item.scenario}
     deps:
       - models/${item.policy}.ckpt
       - results/bench/latency_${profile}.json
@@ -162,18 +162,17 @@ stages:
       - pipeline/commands/eval.py
       - pipeline/tracking.py
     params:
-      - eval
+      - profile
+      - eval.episodes
+      - eval.grid_episodes
+      - eval.seed_offset
+      - eval.latency_ms
+      - eval.keep_traces
+      - eval.videos
+      - paths.bench_dir
       - sim
       - spacecraft
       - data.pair_gap
-      - inference
-      - profile
-      - profiles.smoke.eval
-      - profiles.cpu.eval
-      - profiles.paper.eval
-      - profiles.smoke.sim
-      - profiles.cpu.sim
-      - profiles.paper.sim
     outs:
       - results/eval/${item.policy}-${item.scenario}/episodes.parquet
       - results/eval/${item.policy}-${item.scenario}/traces

@@ -1,4 +1,4 @@
-"""Training-loader throughput and peak memory at a profile (default: cpu).
+"""Training-loader throughput and peak memory at a profile (default: params.yaml's).
 
     .venv/bin/python bench/data_loader.py --out results/bench/data_loader.json
 
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 
-from corract.config import REPO_ROOT, load_params
+from corract.config import params_from_cli
 from corract.data.dataset import PairsDataModule
 from corract.data.ingest import ingest
 from corract.data.pairs import build_pairs
@@ -110,7 +110,9 @@ def measure(pairs: Path, params, mode: str, batches: int, epochs_cap: int) -> di
 def _measure_in_child(args: argparse.Namespace, pairs: Path, mode: str) -> dict:
     """Run one mode in a fresh process, so its peak memory is its own."""
     with tempfile.NamedTemporaryFile(suffix=".json") as f:
-        cmd = [sys.executable, __file__, "--out", f.name, "--profile", args.profile]
+        cmd = [sys.executable, __file__, "--out", f.name]
+        cmd += ["--profile", args.profile] if args.profile else []
+        cmd += ["--params", str(args.params)] if args.params else []
         cmd += ["--pairs", str(pairs), "--batches", str(args.batches), "--measure", mode]
         subprocess.run(cmd, check=True)
         return json.loads(Path(f.name).read_text())
@@ -119,7 +121,8 @@ def _measure_in_child(args: argparse.Namespace, pairs: Path, mode: str) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True, help="JSON file to write")
-    ap.add_argument("--profile", default="cpu")
+    ap.add_argument("--profile", default=None, help="compose ./conf with this profile")
+    ap.add_argument("--params", type=Path, default=None, help="params file (./params.yaml)")
     ap.add_argument("--pairs", type=Path, default=None, help="cache to read (default: paths.pairs)")
     ap.add_argument("--workdir", type=Path, default=None, help="keep a synthetic cache here")
     ap.add_argument("--frames", type=int, default=5000, help="size of a synthetic cache")
@@ -130,13 +133,13 @@ def main() -> None:
         help="what training the correlation policy consumes (the upper estimate at cpu)",
     )  # fmt: skip
     args = ap.parse_args()
-    params = load_params(profile=args.profile)
+    params = params_from_cli(args.params, args.profile)
     if args.measure:  # child process: one mode
         args.out.write_text(
             json.dumps(measure(args.pairs, params, args.measure, args.batches, 100))
         )
         return
-    pairs = args.pairs or REPO_ROOT / params.paths.pairs
+    pairs = args.pairs or Path(params.paths.pairs)
     with tempfile.TemporaryDirectory(prefix="bench-data-") as tmp:
         source = "existing"
         if not pairs.exists() or args.workdir is not None:
@@ -151,7 +154,7 @@ def main() -> None:
         dm = PairsDataModule(pairs, 1, 0.0, 0, 0, in_memory="never")
         dm.setup()
         results = {
-            "profile": args.profile,
+            "profile": params.profile,
             "cache": str(pairs) if source == "existing" else "synthetic",
             "cache_source": source,
             "frames": dm.cache.n_frames,

@@ -25,7 +25,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from corract.config import load_params
+from corract.config import params_from_cli
 from corract.data.atomic import atomic_file
 from corract.evaluate import EvalSpec, evaluate
 from corract.policies import make_policy
@@ -48,14 +48,15 @@ def checkpoint_for(policy: str, params, models: Path, scratch: Path) -> tuple[st
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--profile", default="cpu")
+    ap.add_argument("--profile", default=None, help="compose ./conf with this profile")
+    ap.add_argument("--params", type=Path, default=None, help="params file (./params.yaml)")
     ap.add_argument("--policies", nargs="+", default=["act", "corract"])
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--seed", type=int, default=500_000)
     ap.add_argument("--latency-ms", type=float, default=0.0)
     ap.add_argument("--models", type=Path, default=Path("models"))
     args = ap.parse_args(argv)
-    params = load_params(profile=args.profile)
+    params = params_from_cli(args.params, args.profile)
     results = {}
     with tempfile.TemporaryDirectory() as scratch:
         for name in args.policies:
@@ -99,7 +100,7 @@ def main(argv: list[str] | None = None) -> dict:
                 "meets_target": speedup >= TARGET_SPEEDUP,
             }
     report = {
-        "profile": args.profile,
+        "profile": params.profile,
         "episodes": args.episodes,
         "target_speedup": TARGET_SPEEDUP,
         "policies": results,

@@ -37,7 +37,7 @@ import torch
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from corract.config import load_params  # noqa: E402
+from corract.config import params_from_cli  # noqa: E402
 from corract.policies import make_policy  # noqa: E402
 from corract.policies.summary import dummy_observation, features_from_params  # noqa: E402
 
@@ -146,7 +146,8 @@ def time_policies(
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--profile", default="cpu")
+    ap.add_argument("--profile", default=None, help="compose ./conf with this profile")
+    ap.add_argument("--params", type=Path, default=None, help="params file (./params.yaml)")
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--policies", default="act,corract,dp")
     ap.add_argument("--calls", type=int, default=50, help="timed calls per policy (>= 50)")
@@ -161,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     threads = args.threads or os.cpu_count() or 1
     torch.set_num_threads(threads)
     device = torch.device(args.device)
-    params = load_params(profile=args.profile)
+    params = params_from_cli(args.params, args.profile)
     features = features_from_params(params)
     stream = frame_stream(features, 4, args.seed)
     period = 1000.0 / params.sim.control_hz
@@ -172,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
         policies[name] = make_policy(
             name, params.policy_config(name), features, None, params.inference
         ).to(device)
-    print(f"latency @ {args.profile}: {args.rounds} interleaved rounds of {names}", flush=True)
+    print(f"latency @ {params.profile}: {args.rounds} interleaved rounds of {names}", flush=True)
     with torch.inference_mode():
         results = time_policies(policies, stream, args.warmup, args.calls, args.rounds, device)
     for name, r in results.items():
@@ -190,7 +191,7 @@ def main(argv: list[str] | None = None) -> int:
             flush=True,
         )
     out = {
-        "profile": args.profile,
+        "profile": params.profile,
         "control_period_ms": period,
         "policies": results,
         "machine": {

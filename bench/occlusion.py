@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/occlusion.py --out results/bench/occlusion.json
 
-At the profile's image size (default cpu: 96x128, from params.yaml) it runs `--episodes` seeded
+At the image size of params.yaml (or `--profile P`; cpu: 96x128) it runs `--episodes` seeded
 target_occlusion episodes twice: with the arm held at its start pose (`hold`) and with the scripted
 expert acting (`expert`). Every frame is measured with `sim.scenarios.visibility.inspect_target`
 (segmentation masks, occluders in place and parked; the hand-eye camera on its wide pinhole
@@ -34,7 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import sim
-from corract.config import load_params
+from corract.config import params_from_cli
 from corract.data.atomic import write_json
 from sim.expert import ScriptedExpert
 from sim.scenarios.occlusion import HAND_EYE_APPROACH_HIDDEN
@@ -156,7 +156,8 @@ def render_cost(cfg, steps: int, seed: int) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, required=True, help="JSON file to write")
-    ap.add_argument("--profile", default="cpu", help="params.yaml profile (image size)")
+    ap.add_argument("--profile", default=None, help="compose ./conf with this profile")
+    ap.add_argument("--params", type=Path, default=None, help="params file (./params.yaml)")
     ap.add_argument("--episodes", type=int, default=20, help="episodes per mode")
     ap.add_argument("--seed", type=int, default=0, help="first episode seed")
     ap.add_argument("--modes", nargs="+", default=["hold", "expert"], choices=["hold", "expert"])
@@ -164,7 +165,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--cost-steps", type=int, default=150, help="env steps timed per scenario")
     args = ap.parse_args(argv)
 
-    cfg = load_params(profile=args.profile).sim
+    params = params_from_cli(args.params, args.profile)
+    cfg = params.sim
     results: dict[str, Any] = {}
     for mode in args.modes:
         episodes = []

@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/sim_throughput.py --out results/bench/sim_throughput.json
 
-For each profile (default: cpu and paper; image sizes and control rates from params.yaml) it
+For each profile (default: cpu and paper; image sizes and control rates composed from conf/) it
 builds the `standard` env, lets the scripted expert drive it and measures:
 - `env_step_s`: one `env.step` (physics substeps, grasp bookkeeping, info, three renders);
 - `expert_act_s`: one `ScriptedExpert.act` (IK + re-plan), reported apart;
@@ -34,7 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import sim
-from corract.config import load_params
+from corract.config import compose_params
 from corract.data.atomic import write_json
 from sim.cameras import Cameras
 from sim.expert import ScriptedExpert
@@ -54,7 +54,7 @@ def _median_time(fn, repeats: int) -> float:
 def measure_profile(
     profile: str, steps: int, repeats: int, seed: int, profile_top: int
 ) -> dict[str, Any]:
-    cfg = load_params(profile=profile).sim
+    cfg = compose_params(profile).sim
     env = sim.make_env("standard", seed=seed, config=cfg)
     base = env.unwrapped
     expert = ScriptedExpert.from_env(env, seed=seed)

@@ -30,7 +30,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from corract.config import REPO_ROOT, Params, load_params
+from corract.config import Params, params_from_cli
 from corract.data.atomic import write_json
 from corract.train import (
     PolicyModule,
@@ -118,7 +118,8 @@ def bench_policy(params: Params, name: str, pairs: Path, warmup: int, steps: int
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--profile", default="cpu", help="smoke, cpu or paper")
+    ap.add_argument("--profile", default=None, help="compose ./conf with this profile")
+    ap.add_argument("--params", type=Path, default=None, help="params file (./params.yaml)")
     ap.add_argument("--out", type=Path, required=True, help="JSON file to write")
     ap.add_argument("--policies", nargs="*", default=None, help="default: every registered one")
     ap.add_argument("--pairs", type=Path, default=None, help="cache (default: paths.pairs)")
@@ -135,7 +136,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from corract.data.pairs import open_pairs
     from corract.policies.registry import registered_policies
 
-    params = load_params(profile=args.profile)
+    params = params_from_cli(args.params, args.profile)
     if args.precision is not None:
         params = dataclasses.replace(
             params, train=dataclasses.replace(params.train, precision=args.precision)
@@ -148,14 +149,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     unknown = sorted(set(names) - set(registered_policies()))
     if unknown:
         ap.error(f"--policies: unknown {unknown}; registered: {registered_policies()}")
-    pairs = args.pairs or REPO_ROOT / params.paths.pairs
+    pairs = args.pairs or Path(params.paths.pairs)
     source = str(pairs)
     load_start = os.getloadavg()[0]  # other work on the machine slows every number below
     with tempfile.TemporaryDirectory(prefix="corract-bench-") as tmp:
         attrs = dict(open_pairs(pairs).attrs) if pairs.exists() else {}
         size = (attrs.get("image_height"), attrs.get("image_width"))
         if size != (params.data.image_height, params.data.image_width):
-            print(f"no {args.profile}-profile cache at {pairs}: building a synthetic one")
+            print(f"no {params.profile}-profile cache at {pairs}: building a synthetic one")
             pairs = synthetic_cache(Path(tmp), params, args.episodes, args.frames)
             source = f"synthetic ({args.episodes} episodes x {args.frames} frames, random)"
         results = {}

@@ -1,28 +1,43 @@
-"""params.yaml -> typed, validated dataclasses.
+"""params.yaml -> typed, validated dataclasses; conf/ -> params.yaml (Hydra composition).
 
-params.yaml holds the defaults at the top level and, under `profiles:`, the overrides of each
-profile (smoke / cpu / paper). `load_params()` deep-merges the chosen profile over the defaults and
-builds the sections below; every unknown key or bad value is a `ConfigError` naming the file and
-the dotted key.
+One composition rule, DVC's: `conf/config.yaml` holds the defaults and a defaults list that picks
+a profile, `conf/profile/<name>.yaml` holds that profile's overrides, and Hydra composes them
+(`hydra.compose` under `initialize_config_dir`, then `OmegaConf.resolve`), a `key=value` override
+applying last. `dvc exp run -S ...` does exactly this (hydra is enabled in .dvc/config) and writes
+the result to params.yaml; `corract params use PROFILE` does the same here (`write_params`).
+
+- `load_params(path)` reads such a resolved file (default: params.yaml in the current working
+  directory): no profile merging, no environment variable.
+- `compose_params(profile, overrides)` composes conf/ (default: ./conf) in memory, for tests and
+  `--profile` options.
+
+Both build the sections below; every unknown key or bad value is a `ConfigError` naming the file
+and the dotted key. Every path (params file, conf/, the `paths:` section) resolves against the
+current working directory.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
 
-from corract.schema import ConfigError, build, deep_merge
+from corract.schema import ConfigError, build
 from corract.spacecraft import SpacecraftConfig
 from sim.config import CAMERA_NAMES, SimConfig
 
-PROFILES = ("smoke", "cpu", "paper")
-REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_PARAMS = REPO_ROOT / "params.yaml"
+# Relative on purpose: the current working directory's (a `dvc exp run --temp` / `--queue` copy
+# of the workspace reads and writes its own files).
+DEFAULT_PARAMS = Path("params.yaml")
+DEFAULT_CONF = Path("conf")
+CONFIG_NAME = "config"  # conf/config.yaml (DVC's default hydra.config_name)
+PROFILE_GROUP = "profile"  # conf/profile/<name>.yaml
+_PROFILE_NAME = re.compile(r"[A-Za-z0-9_-]+")
 
 
 @dataclass(frozen=True)
@@ -220,7 +235,7 @@ class EvalConfig:
 
 @dataclass(frozen=True)
 class PathsConfig:
-    """Where each stage reads and writes, relative to the repository root."""
+    """Where each stage reads and writes, relative to the current working directory."""
 
     episodes_dir: str = "data/episodes"
     store: str = "data/episodes.zarr"
@@ -291,29 +306,31 @@ def _with_reference_recipes(train: Any, known: list[str]) -> Any:
     return train
 
 
-def resolve(raw: dict[str, Any], profile: str | None = None, source: str = "params") -> Params:
-    """Apply a profile to the raw mapping and build `Params`."""
+def resolve(raw: dict[str, Any], source: str = "params") -> Params:
+    """Build `Params` from a resolved mapping (a composed params.yaml)."""
     from corract.policies.registry import policy_config_cls, registered_policies
 
     if not isinstance(raw, dict):
         raise ConfigError(f"{source}: expected a mapping at the top level")
-    allowed = {"profile", "seed", "profiles", "policy", *_SECTIONS}
+    if "profiles" in raw:
+        raise ConfigError(
+            f"{source}: profiles: no longer read here; each profile is conf/profile/<name>.yaml, "
+            "and params.yaml is their composition: run `corract params use PROFILE`"
+        )
+    allowed = {"profile", "seed", "policy", *_SECTIONS}
     unknown = sorted(set(raw) - allowed)
     if unknown:
         raise ConfigError(f"{source}: unknown top-level key(s) {unknown}; known: {sorted(allowed)}")
-    profile = profile or os.environ.get("CORRACT_PROFILE") or raw.get("profile", "cpu")
-    if profile not in PROFILES:
-        raise ConfigError(f"{source}: profile: expected one of {PROFILES}, got {profile!r}")
-    profiles = raw.get("profiles") or {}
-    if not isinstance(profiles, dict) or set(profiles) - set(PROFILES):
-        raise ConfigError(f"{source}: profiles: keys must be among {PROFILES}")
-    merged = deep_merge(
-        {k: v for k, v in raw.items() if k != "profiles"}, profiles.get(profile) or {}
-    )
-
-    seed = merged.get("seed", 0)
+    profile = raw.get("profile")
+    if not isinstance(profile, str) or not _PROFILE_NAME.fullmatch(profile):
+        raise ConfigError(
+            f"{source}: profile: expected the name of the profile this file was composed with "
+            f"(conf/profile/<name>.yaml), got {profile!r}"
+        )
+    seed = raw.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"{source}: seed: expected a non-negative integer, got {seed!r}")
+    merged = dict(raw)
     try:
         known = registered_policies()
         merged["train"] = _with_reference_recipes(merged.get("train"), known)
@@ -333,16 +350,140 @@ def resolve(raw: dict[str, Any], profile: str | None = None, source: str = "para
     return Params(profile=profile, seed=seed, policy=policy, source=source, **sections)
 
 
-def load_params(path: str | os.PathLike | None = None, profile: str | None = None) -> Params:
-    """Load params.yaml (default: the repository's) with `profile` (default: the file's choice).
+def _no_env_profile() -> None:
+    if os.environ.get("CORRACT_PROFILE"):
+        raise ConfigError(
+            "CORRACT_PROFILE is set but no longer read (DVC never saw it). Compose params.yaml "
+            "with `corract params use PROFILE` (or `dvc exp run -S profile=PROFILE`), or pass "
+            "--profile PROFILE to a command; then unset CORRACT_PROFILE"
+        )
 
-    The environment variable CORRACT_PROFILE overrides the file's `profile:` key.
-    """
+
+def load_params(path: str | os.PathLike | None = None) -> Params:
+    """Load a resolved params file (default: params.yaml in the current working directory)."""
+    _no_env_profile()
     path = Path(path) if path is not None else DEFAULT_PARAMS
     if not path.is_file():
-        raise ConfigError(f"{path}: params file not found")
+        raise ConfigError(
+            f"{path}: params file not found (compose one with `corract params use PROFILE`)"
+        )
     try:
         raw = yaml.safe_load(path.read_text()) or {}
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from None
-    return resolve(raw, profile, source=str(path))
+    return resolve(raw, source=str(path))
+
+
+def available_profiles(conf_dir: str | os.PathLike | None = None) -> list[str]:
+    """The profiles conf/ offers: the names of conf/profile/*.yaml."""
+    folder = Path(conf_dir if conf_dir is not None else DEFAULT_CONF) / PROFILE_GROUP
+    return sorted(p.stem for p in folder.glob("*.yaml"))
+
+
+def _overrides(profile: str | None, overrides: tuple[str, ...] | list[str]) -> list[str]:
+    out = [] if profile is None else [f"{PROFILE_GROUP}={profile}"]
+    return [*out, *overrides]
+
+
+def compose_config(
+    profile: str | None = None,
+    overrides: tuple[str, ...] | list[str] = (),
+    conf_dir: str | os.PathLike | None = None,
+) -> Any:
+    """The OmegaConf config Hydra composes from conf/, resolved, exactly as DVC composes it.
+
+    `profile` picks conf/profile/<profile>.yaml (None: the defaults list's choice); `overrides`
+    are Hydra overrides (`train.epochs=5`, `profile=smoke`), applied after the profile.
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    conf = Path(conf_dir if conf_dir is not None else DEFAULT_CONF)
+    if not (conf / f"{CONFIG_NAME}.yaml").is_file():
+        raise ConfigError(f"{conf / CONFIG_NAME}.yaml: config not found (the Hydra conf/ folder)")
+    if profile is not None and profile not in available_profiles(conf):
+        raise ConfigError(
+            f"{conf / PROFILE_GROUP}: no profile {profile!r}; available: {available_profiles(conf)}"
+        )
+    args = _overrides(profile, overrides)
+    try:
+        with initialize_config_dir(str(conf.resolve()), version_base=None):
+            cfg = compose(config_name=CONFIG_NAME, overrides=args)
+        OmegaConf.resolve(cfg)
+    except (HydraException, OmegaConfBaseException) as err:
+        where = f" with {args}" if args else ""
+        raise ConfigError(f"{conf}: composing {CONFIG_NAME}.yaml{where}: {err}") from None
+    return cfg
+
+
+def _compose(
+    profile: str | None, overrides: tuple[str, ...] | list[str], conf_dir: str | os.PathLike | None
+) -> tuple[Any, Params]:
+    from omegaconf import OmegaConf
+
+    cfg = compose_config(profile, overrides, conf_dir)
+    conf = Path(conf_dir if conf_dir is not None else DEFAULT_CONF)
+    args = _overrides(profile, overrides)
+    source = f"{conf / CONFIG_NAME}.yaml" + (f" [{' '.join(args)}]" if args else "")
+    return cfg, resolve(OmegaConf.to_container(cfg), source=source)
+
+
+def compose_params(
+    profile: str | None = None,
+    overrides: tuple[str, ...] | list[str] = (),
+    conf_dir: str | os.PathLike | None = None,
+) -> Params:
+    """`Params` composed from conf/ with `profile` and `overrides` (see `compose_config`)."""
+    return _compose(profile, overrides, conf_dir)[1]
+
+
+PARAMS_HEADER = """\
+# GENERATED: the composition of conf/ ({what}), fully resolved. Do not edit by hand: edit
+# conf/config.yaml or conf/profile/*.yaml, then recompose with `corract params use PROFILE
+# [--set key=value ...]`, or let DVC compose it: `dvc exp run -S profile=P -S key=value` (hydra
+# is enabled in .dvc/config; a `dvc exp run` rewrites this file without this header).
+"""
+
+
+def params_yaml_text(
+    profile: str | None = None,
+    overrides: tuple[str, ...] | list[str] = (),
+    conf_dir: str | os.PathLike | None = None,
+) -> tuple[str, Params]:
+    """The composed params.yaml (a header, then exactly what DVC writes) and its `Params`."""
+    from omegaconf import OmegaConf
+
+    cfg, params = _compose(profile, overrides, conf_dir)
+    what = " ".join([f"profile {params.profile}", *overrides])
+    return PARAMS_HEADER.format(what=what) + OmegaConf.to_yaml(cfg), params
+
+
+def write_params(
+    out: str | os.PathLike = DEFAULT_PARAMS,
+    profile: str | None = None,
+    overrides: tuple[str, ...] | list[str] = (),
+    conf_dir: str | os.PathLike | None = None,
+) -> Params:
+    """Compose conf/ and write the result to `out` atomically (validated first: a bad override
+    leaves `out` untouched). Returns the `Params` written."""
+    from corract.data.atomic import atomic_file
+
+    text, params = params_yaml_text(profile, overrides, conf_dir)
+    with atomic_file(out) as tmp:
+        tmp.write_text(text)
+    return dataclasses.replace(params, source=str(out))
+
+
+def params_from_cli(
+    params_file: str | os.PathLike | None = None, profile: str | None = None
+) -> Params:
+    """The commands' rule: `--profile P` composes ./conf with profile P (params.yaml unread);
+    otherwise `--params PATH` (default ./params.yaml) is read as it is."""
+    if profile is not None and params_file is not None:
+        raise ConfigError("give --params PATH or --profile NAME, not both")
+    if profile is not None:
+        _no_env_profile()
+        return compose_params(profile)
+    return load_params(params_file)

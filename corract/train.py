@@ -57,7 +57,7 @@ from lightning.pytorch.utilities.rank_zero import rank_zero_only
 from torch import nn
 
 from corract.callbacks import ClosedLoopEval, EpochSummary
-from corract.config import REPO_ROOT, Params, RecipeConfig, TrainConfig
+from corract.config import Params, RecipeConfig, TrainConfig
 from corract.data.atomic import write_json
 from corract.resume import checkpoint_dir, resume_check, resume_key
 
@@ -313,10 +313,10 @@ def fit(
     if max_steps is not None:
         cfg = dataclasses.replace(cfg, max_steps=max_steps)
     recipe = cfg.recipe_for(policy_name)
-    pairs = Path(pairs_path) if pairs_path is not None else REPO_ROOT / params.paths.pairs
+    pairs = Path(pairs_path) if pairs_path is not None else Path(params.paths.pairs)
     if not pairs.exists():
         raise FileNotFoundError(f"{pairs}: frame-pair cache not found (run `corract data pairs`)")
-    default_out = REPO_ROOT / params.paths.models_dir / f"{policy_name}.ckpt"
+    default_out = Path(params.paths.models_dir) / f"{policy_name}.ckpt"
     out_path = Path(out) if out is not None else default_out
 
     t_start = time.perf_counter()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
 
 import pipeline  # noqa: F401  (telemetry defaults)
@@ -22,17 +24,75 @@ eval_cmd.register(app)
 limits_cmd.register(app)
 
 
-@app.command("params")
-def show_params(profile: str = typer.Option(None, help="smoke, cpu or paper")) -> None:
-    """Print the resolved parameters of a profile as JSON."""
+params_app = typer.Typer(
+    help="Show the resolved parameters; compose params.yaml from conf/ (Hydra, as DVC does).",
+    invoke_without_command=True,
+)
+app.add_typer(params_app, name="params")
+
+PROFILE_OPT = typer.Option(
+    None, "--profile", help="compose ./conf with this profile instead of reading --params"
+)
+SET_OPT = typer.Option(
+    [], "--set", "-S", help="a Hydra override KEY=VALUE applied after the profile (repeatable)"
+)
+PARAMS_OPT = typer.Option(None, "--params", help="a resolved params file (default: ./params.yaml)")
+
+
+def _print_params(params_file, profile, overrides) -> None:
     import dataclasses
     import json
 
-    from corract.config import load_params
+    from corract.config import compose_params, params_from_cli
+    from corract.schema import ConfigError
 
-    p = load_params(profile=profile)
+    if overrides:
+        if params_file is not None:
+            raise ConfigError("--set composes ./conf: give it with --profile, not --params")
+        p = compose_params(profile, overrides)
+    else:
+        p = params_from_cli(params_file, profile)
     out = {f.name: getattr(p, f.name) for f in dataclasses.fields(p)}
     print(json.dumps(out, default=lambda o: dataclasses.asdict(o), indent=2))
+
+
+@params_app.callback()
+def params_main(
+    ctx: typer.Context,
+    profile: str = PROFILE_OPT,
+    overrides: list[str] = SET_OPT,
+    params_file: Path = PARAMS_OPT,
+) -> None:
+    """Without a subcommand: print the resolved parameters as JSON (`params show`)."""
+    if ctx.invoked_subcommand is None:
+        _print_params(params_file, profile, overrides)
+
+
+@params_app.command("show")
+def params_show(
+    profile: str = PROFILE_OPT,
+    overrides: list[str] = SET_OPT,
+    params_file: Path = PARAMS_OPT,
+) -> None:
+    """Print the resolved parameters as JSON: of ./params.yaml (or --params), or, with --profile
+    and --set, of that composition of ./conf."""
+    _print_params(params_file, profile, overrides)
+
+
+@params_app.command("use")
+def params_use(
+    profile: str = typer.Argument(..., help="a profile of conf/profile/ (smoke, cpu, paper)"),
+    overrides: list[str] = SET_OPT,
+    out: Path = typer.Option(Path("params.yaml"), "--out", help="the file to write"),
+    conf: Path = typer.Option(Path("conf"), "--conf", help="the Hydra config folder"),
+) -> None:
+    """Compose conf/ with PROFILE (and --set overrides) and write the resolved params.yaml
+    atomically: the same composition `dvc exp run -S profile=PROFILE -S KEY=VALUE` does."""
+    from corract.config import write_params
+
+    p = write_params(out, profile, overrides, conf)
+    extra = f" with {' '.join(overrides)}" if overrides else ""
+    typer.echo(f"wrote {out}: profile {p.profile}{extra} (composed from {conf})")
 
 
 def main() -> None:

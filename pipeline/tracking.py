@@ -1,9 +1,10 @@
 """MLflow: the one place that knows the tracking URI, the experiment and how runs are named.
 
 - Tracking URI: `MLFLOW_TRACKING_URI` if set (a user can point at an MLflow server), otherwise
-  `sqlite:///<repo>/<paths.mlflow_db>` (MLflow 3.18 refuses the old ./mlruns file store).
+  `sqlite:///<cwd>/<paths.mlflow_db>` (MLflow 3.18 refuses the old ./mlruns file store): the
+  working directory's, like every path (a `dvc exp run --temp` copy tracks into its own).
 - Experiment: "corract". For a SQLite store its artifacts live in `mlartifacts/` beside the
-  database file (inside the repository by default); a server decides for itself.
+  database file (in the working directory by default); a server decides for itself.
 - Runs: `train-<policy>-<profile>-s<seed>`, with the flattened configuration as params.
 
 `ensure_experiment` creates the database and the experiment under a file lock, so parallel
@@ -21,19 +22,20 @@ from typing import Any
 from urllib.parse import unquote, urlparse
 
 import pipeline  # noqa: F401  (telemetry defaults before mlflow is imported)
-from corract.config import REPO_ROOT, Params
+from corract.config import Params
 
 EXPERIMENT = "corract"
 ARTIFACT_DIR = "mlartifacts"
 
 
 def tracking_uri(params: Params) -> str:
-    """The tracking URI: env MLFLOW_TRACKING_URI, else the repository's SQLite database."""
+    """The tracking URI: env MLFLOW_TRACKING_URI, else the SQLite database `paths.mlflow_db`
+    (relative to the current working directory)."""
     env = os.environ.get("MLFLOW_TRACKING_URI")
     if env:
         return env
     db = Path(params.paths.mlflow_db)
-    db = db if db.is_absolute() else REPO_ROOT / db
+    db = db if db.is_absolute() else Path.cwd() / db
     return f"sqlite:///{db}"
 
 
@@ -86,14 +88,14 @@ def run_name(kind: str, policy: str, profile: str, seed: int) -> str:
 
 
 def git_commit() -> str | None:
-    """HEAD of the repository, with `-dirty` if tracked files changed; None outside git."""
+    """HEAD of the git repository holding the working directory, with `-dirty` if tracked files
+    changed; None outside git."""
     try:
         head = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=True
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True
         ).stdout.strip()
         dirty = subprocess.run(
             ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=REPO_ROOT,
             capture_output=True,
             text=True,
             check=True,

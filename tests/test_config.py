@@ -1,14 +1,30 @@
-"""params.yaml -> typed config: profiles, validation errors that name the key."""
+"""conf/ -> params.yaml -> typed config: one Hydra composition; errors that name the key."""
 
 from __future__ import annotations
 
+import configparser
 import copy
+import dataclasses
+from pathlib import Path
 
 import pytest
 import yaml
+from typer.testing import CliRunner
 
-from corract.config import DEFAULT_PARAMS, PROFILES, load_params, resolve
+from corract.config import (
+    DEFAULT_CONF,
+    DEFAULT_PARAMS,
+    Params,
+    available_profiles,
+    compose_params,
+    load_params,
+    params_yaml_text,
+    resolve,
+    write_params,
+)
 from corract.schema import ConfigError
+
+PROFILES = available_profiles()
 
 
 @pytest.fixture(scope="module")
@@ -16,24 +32,123 @@ def raw() -> dict:
     return yaml.safe_load(DEFAULT_PARAMS.read_text())
 
 
+def test_the_three_profiles_are_there() -> None:
+    assert set(PROFILES) >= {"smoke", "cpu", "paper"}
+
+
 @pytest.mark.parametrize("profile", PROFILES)
-def test_every_profile_resolves(profile: str) -> None:
-    p = load_params(profile=profile)
-    assert p.profile == profile
+def test_every_profile_composes(profile: str) -> None:
+    p = compose_params(profile)
+    assert p.profile == profile  # each profile file records its own name
     assert p.sim.physics_hz % p.sim.control_hz == 0
     assert set(p.policy) >= {"act", "corract", "dp"}
 
 
 def test_profiles_change_sizes() -> None:
-    smoke, paper = load_params(profile="smoke"), load_params(profile="paper")
+    smoke, paper = compose_params("smoke"), compose_params("paper")
     assert (paper.sim.image_height, paper.sim.image_width) == (480, 640)
     assert smoke.sim.image_height < paper.sim.image_height
     assert smoke.data.episodes < paper.data.episodes
 
 
-def test_env_var_picks_profile(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_params_yaml_is_the_composed_cpu_profile() -> None:
+    """params.yaml is generated: it must be what `corract params use cpu` writes today (edit
+    conf/, then recompose)."""
+    text, params = params_yaml_text("cpu")
+    assert DEFAULT_PARAMS.read_text() == text, "params.yaml is stale: run `corract params use cpu`"
+    assert "profiles" not in yaml.safe_load(text)
+    assert dataclasses.replace(load_params(), source="") == dataclasses.replace(params, source="")
+
+
+def test_dvc_composes_exactly_what_corract_writes(tmp_path: Path) -> None:
+    """`dvc exp run -S ...` (hydra enabled in .dvc/config, conf/config.yaml) writes the same
+    params.yaml, header aside, as `corract params use`: one composition rule."""
+    from dvc.utils.hydra import compose_and_dump
+
+    dvc_config = configparser.ConfigParser()
+    dvc_config.read(".dvc/config")
+    assert dvc_config.getboolean("hydra", "enabled")
+    assert dvc_config.get("hydra", "config_dir", fallback="conf") == str(DEFAULT_CONF)
+    assert dvc_config.get("hydra", "config_name", fallback="config") == "config"
+    overrides = ["profile=smoke", "train.epochs=3", "data.episodes=2"]
+    out = tmp_path / "params.yaml"
+    compose_and_dump(out, str(DEFAULT_CONF.resolve()), None, "config", str(tmp_path), overrides)
+    ours, params = params_yaml_text(None, overrides)
+    body = "".join(line for line in ours.splitlines(True) if not line.startswith("#"))
+    assert out.read_text() == body
+    assert (params.profile, params.train.epochs, params.data.episodes) == ("smoke", 3, 2)
+
+
+def test_a_set_key_wins_over_the_profile() -> None:
+    """`dvc exp run -S train.epochs=2` under cpu (which sets 5 epochs) trains 2 epochs."""
+    assert compose_params("cpu").train.epochs == 5
+    assert compose_params(None, ["train.epochs=2"]).train.epochs == 2
+    p = compose_params(None, ["profile=smoke", "train.epochs=2"])
+    assert (p.profile, p.train.epochs, p.sim.image_height) == ("smoke", 2, 48)
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_conf_lists_every_schema_key(profile: str) -> None:
+    """Every key the schema knows is in the composed file, so `-S key=value` can set any of them
+    (Hydra refuses a key it does not have) and DVC sees every value a stage reads."""
+    from omegaconf import OmegaConf
+
+    from corract.config import compose_config
+
+    raw = OmegaConf.to_container(compose_config(profile))
+    params = compose_params(profile)
+    missing = []
+
+    def walk(where: str, obj, node) -> None:
+        for f in dataclasses.fields(obj):
+            if not f.init:
+                continue
+            if not isinstance(node, dict) or f.name not in node:
+                missing.append(f"{where}.{f.name}")
+            elif dataclasses.is_dataclass(getattr(obj, f.name)):
+                walk(f"{where}.{f.name}", getattr(obj, f.name), node[f.name])
+
+    for f in dataclasses.fields(Params):
+        value = getattr(params, f.name)
+        if dataclasses.is_dataclass(value):
+            walk(f.name, value, raw.get(f.name))
+    for name, cfg in params.policy.items():
+        walk(f"policy.{name}", cfg, raw["policy"].get(name))
+    for name, recipe in params.train.recipe.items():
+        walk(f"train.recipe.{name}", recipe, raw["train"]["recipe"].get(name))
+    assert not missing, f"conf/config.yaml lacks {missing}"
+
+
+def test_load_params_reads_a_resolved_file_as_is(tmp_path: Path) -> None:
+    out = tmp_path / "p.yaml"
+    written = write_params(out, "smoke", ["train.epochs=2"])
+    assert out.read_text().startswith("# GENERATED")
+    loaded = load_params(out)
+    assert loaded == written and loaded.source == str(out)
+    assert (loaded.profile, loaded.train.epochs) == ("smoke", 2)
+
+
+def test_a_bad_override_writes_nothing(tmp_path: Path) -> None:
+    out = tmp_path / "p.yaml"
+    out.write_text("untouched")
+    with pytest.raises(ConfigError, match=r"Could not override 'train.epoch'"):
+        write_params(out, "cpu", ["train.epoch=3"])
+    with pytest.raises(ConfigError, match=r"train.epochs: expected an integer, got 'many'"):
+        write_params(out, "cpu", ["train.epochs=many"])
+    with pytest.raises(ConfigError, match=r"no profile 'huge'; available: \['cpu', 'paper'"):
+        write_params(out, "huge")
+    assert out.read_text() == "untouched"
+    assert [p.name for p in tmp_path.iterdir()] == ["p.yaml"]
+
+
+def test_the_old_mechanisms_are_errors_that_point_to_the_new(raw: dict, monkeypatch) -> None:
+    old = copy.deepcopy(raw)
+    old["profiles"] = {"smoke": {}}
+    with pytest.raises(ConfigError, match=r"profiles: no longer read.*corract params use"):
+        resolve(old, source="p.yaml")
     monkeypatch.setenv("CORRACT_PROFILE", "smoke")
-    assert load_params().profile == "smoke"
+    with pytest.raises(ConfigError, match=r"CORRACT_PROFILE is set but no longer read"):
+        load_params()
 
 
 def test_unknown_key_names_the_key(raw: dict) -> None:
@@ -58,8 +173,10 @@ def test_bad_value_is_caught_by_post_init(raw: dict) -> None:
 
 
 def test_bad_profile_and_literal(raw: dict) -> None:
-    with pytest.raises(ConfigError, match="profile: expected one of"):
-        resolve(raw, profile="huge")
+    bad = copy.deepcopy(raw)
+    bad["profile"] = None
+    with pytest.raises(ConfigError, match="profile: expected the name of the profile"):
+        resolve(bad)
     bad = copy.deepcopy(raw)
     bad["inference"]["agg_convention"] = "newest"
     with pytest.raises(
@@ -88,22 +205,41 @@ def test_missing_file_is_clear(tmp_path) -> None:
         load_params(broken)
 
 
-def test_cli_reports_config_error_and_exits_nonzero(tmp_path, monkeypatch) -> None:
+def test_params_cli_shows_and_writes(tmp_path: Path) -> None:
+    import json
+
+    from pipeline.cli import app
+
+    runner = CliRunner()
+    res = runner.invoke(app, ["params", "--profile", "smoke", "--set", "train.epochs=2"])
+    assert res.exit_code == 0, res.output
+    shown = json.loads(res.output)
+    assert (shown["profile"], shown["train"]["epochs"]) == ("smoke", 2)
+    out = tmp_path / "params.yaml"
+    res = runner.invoke(app, ["params", "use", "paper", "-S", "seed=3", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["params", "show", "--params", str(out)])
+    assert res.exit_code == 0, res.output
+    shown = json.loads(res.output)
+    assert (shown["profile"], shown["seed"], shown["sim"]["image_height"]) == ("paper", 3, 480)
+
+
+def test_cli_reports_config_error_and_exits_nonzero(monkeypatch) -> None:
     import subprocess
     import sys
 
-    monkeypatch.setenv("CORRACT_PROFILE", "enormous")
+    monkeypatch.setenv("CORRACT_PROFILE", "smoke")
     out = subprocess.run(
         [sys.executable, "-m", "pipeline.cli", "params"], capture_output=True, text=True
     )
     assert out.returncode == 2
-    assert "profile: expected one of" in out.stderr
+    assert "CORRACT_PROFILE is set but no longer read" in out.stderr
     assert "Traceback" not in out.stderr
 
 
 def test_dvc_stage_params_exist_in_params_yaml(raw: dict) -> None:
-    """DVC fails a stage whose params key is missing; every profile must list what stages read."""
-    dvc = yaml.safe_load((DEFAULT_PARAMS.parent / "dvc.yaml").read_text())
+    """DVC fails a stage whose params key is missing from params.yaml."""
+    dvc = yaml.safe_load(Path("dvc.yaml").read_text())
     for name, stage in dvc["stages"].items():
         for key in stage.get("params", []):
             node = raw
@@ -115,16 +251,15 @@ def test_dvc_stage_params_exist_in_params_yaml(raw: dict) -> None:
 
 
 def test_recipes_default_to_the_registered_reference_recipes(raw: dict) -> None:
-    """params.yaml's top-level recipes are the methods' reference recipes registered with each
-    policy (one fact, written in both places for the reader: they must agree), and a params file
-    naming none gets them."""
+    """conf/config.yaml's recipes are the methods' reference recipes registered with each policy
+    (one fact, written in both places for the reader: they must agree), and a params file naming
+    none gets them."""
     from corract.policies.registry import policy_recipe, registered_policies
 
-    top = resolve({k: v for k, v in raw.items() if k != "profiles"}, profile="smoke")
+    top = compose_params("paper")  # the paper profile keeps the reference recipes
     bare = copy.deepcopy(raw)
     del bare["train"]["recipe"]
-    bare["profiles"]["smoke"]["train"].pop("recipe", None)
-    plain = resolve(bare, profile="smoke")
+    plain = resolve(bare)
     for name in registered_policies():
         assert top.train.recipe_for(name) == policy_recipe(name), name
         assert plain.train.recipe_for(name) == policy_recipe(name), name

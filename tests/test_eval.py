@@ -11,7 +11,7 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from corract.config import load_params
+from corract.config import compose_params, write_params
 from corract.data.pairs import pair_indices
 from corract.policies import make_policy
 from corract.policies.io import save_policy
@@ -24,7 +24,7 @@ runner = CliRunner()
 
 @pytest.fixture(scope="module")
 def smoke():
-    return load_params(profile="smoke")
+    return compose_params("smoke")
 
 
 @pytest.fixture(scope="module")
@@ -215,21 +215,23 @@ def test_expert_through_eval_matches_sim_rollout(tmp_path):
 def test_bad_input_is_a_clear_error_and_writes_nothing(
     tmp_path, monkeypatch, act_file, args, message
 ):
-    params = Path("params.yaml").resolve()
+    params = write_params(tmp_path / "smoke.yaml", "smoke")
     monkeypatch.chdir(tmp_path)  # paths resolve against the working directory: no bench here
     args = [str(act_file) if a == "ACT" else a for a in args]
     out = tmp_path / "out"
-    res = _eval([*args, "--out", str(out), "--params", str(params)])
+    res = runner.invoke(
+        app, ["eval", *args, "--out", str(out), "--params", params.source, "--no-track"]
+    )
     assert res.exit_code != 0
     assert message in str(res.exception) + res.output
     assert not out.exists()
 
 
 def test_a_policy_of_another_image_size_is_refused(tmp_path):
-    cpu = load_params(profile="cpu")
+    cpu = compose_params("cpu")
     torch.manual_seed(0)
     policy = make_policy(
-        "act", load_params(profile="smoke").policy_config("act"), features_from_params(cpu, 7), None
+        "act", compose_params("smoke").policy_config("act"), features_from_params(cpu, 7), None
     )
     path = save_policy(policy, tmp_path / "act96.ckpt")
     out = tmp_path / "out"

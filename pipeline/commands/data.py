@@ -1,6 +1,7 @@
 """`corract data ...` commands: record, ingest, pairs (the DVC stages), and info.
 
-Defaults come from params.yaml (the profile's `data:`, `sim:`, `paths:` and `seed`).
+Defaults come from params.yaml (`data:`, `sim:`, `paths:` and `seed`); paths resolve against the
+working directory.
 """
 
 from __future__ import annotations
@@ -11,9 +12,9 @@ from pathlib import Path
 
 import typer
 
-app = typer.Typer(help="data commands", no_args_is_help=True)
+from pipeline.commands import params_option, profile_option
 
-PROFILE = typer.Option(None, "--profile", help="smoke, cpu or paper (default: params.yaml's)")
+app = typer.Typer(help="data commands", no_args_is_help=True)
 
 
 def _setup_logging() -> None:
@@ -31,15 +32,16 @@ def record_cmd(
     scenario: str = typer.Option(None, "--scenario", help="default: data.train_scenario"),
     keep_failed: bool = typer.Option(None, "--keep-failed/--drop-failed", help="keep failures"),
     episode_seconds: float = typer.Option(None, "--episode-seconds", help="override (smoke runs)"),
-    profile: str = PROFILE,
+    profile: str = profile_option(),
+    params_file: Path = params_option(),
 ) -> None:
     """Run the scripted expert; one ACT-layout HDF5 file per kept episode (episode_{i:06d}.hdf5,
     i = attempt number, seed + i; dropped failures leave gaps, listed in record_summary.json)."""
-    from corract.config import load_params
+    from corract.config import params_from_cli
     from corract.data.record import record
 
     _setup_logging()
-    p = load_params(profile=profile)
+    p = params_from_cli(params_file, profile)
     summary = record(
         out=out or p.paths.episodes_dir,
         episodes=episodes if episodes is not None else p.data.episodes,
@@ -75,14 +77,15 @@ def ingest_cmd(
 def pairs_cmd(
     store: Path = typer.Option(None, "--store", help="episode store (default: paths.store)"),
     out: Path = typer.Option(None, "--out", help="pair cache to write (default: paths.pairs)"),
-    profile: str = PROFILE,
+    profile: str = profile_option(),
+    params_file: Path = params_option(),
 ) -> None:
     """Build the frame-pair cache (resized frames, pair and chunk indices, normalisation stats)."""
-    from corract.config import load_params
+    from corract.config import params_from_cli
     from corract.data.pairs import build_pairs
 
     _setup_logging()
-    p = load_params(profile=profile)
+    p = params_from_cli(params_file, profile)
     out = out or Path(p.paths.pairs)
     build_pairs(store or p.paths.store, out, p.data)
     typer.echo(f"wrote {out}")

@@ -22,6 +22,8 @@ from typing import Any
 
 import typer
 
+from pipeline.commands import params_option, profile_option
+
 
 def latency_for(policy: str, params: Any, override: float | None) -> tuple[float, str]:
     """The latency (ms) a policy runs with, and where it came from."""
@@ -238,14 +240,14 @@ def register(app: typer.Typer) -> None:
         workers: int = typer.Option(None, min=1, help="worker processes (default eval.workers)"),
         latency_ms: float = typer.Option(None, min=0.0, help="inference latency to model (ms)"),
         out: Path = typer.Option(..., help="output folder"),
-        profile: str = typer.Option(None, help="smoke, cpu or paper"),
-        params_file: Path = typer.Option(None, "--params", help="params file"),
+        profile: str = profile_option(),
+        params_file: Path = params_option(),
         track: bool = typer.Option(True, help="log an MLflow run"),
     ) -> None:
         """Run closed-loop episodes of a policy and write rows, metrics, traces and videos."""
-        from corract.config import load_params
+        from corract.config import params_from_cli
 
-        params = load_params(params_file, profile=profile)
+        params = params_from_cli(params_file, profile)
         m = run_eval(
             policy,
             checkpoint,

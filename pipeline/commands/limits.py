@@ -12,22 +12,24 @@ from pathlib import Path
 
 import typer
 
+from pipeline.commands import params_option, profile_option
+
 
 def register(app: typer.Typer) -> None:
     @app.command("limits")
     def limits_command(
         out: Path = typer.Option(Path("results/limits.json"), help="output JSON"),
         urdf: Path = typer.Option(None, help="arm URDF (default: the bench's piper_x.urdf)"),
-        profile: str = typer.Option(None, help="smoke, cpu or paper"),
-        params_file: Path = typer.Option(None, "--params", help="params file"),
+        profile: str = profile_option(),
+        params_file: Path = params_option(),
     ) -> None:
         """Derive J1/J2 acceleration limits from a 300 kg base and 0.1 N m wheels."""
-        from corract.config import load_params
+        from corract.config import params_from_cli
         from corract.data.atomic import atomic_file
         from corract.spacecraft import PAPER_ALPHA_MAX, derive_limits
         from sim.assets import make_urdf
 
-        params = load_params(params_file, profile=profile)
+        params = params_from_cli(params_file, profile)
         urdf = urdf or Path(make_urdf.HERE) / "piper_x.urdf"
         if not urdf.is_file():
             raise FileNotFoundError(f"{urdf}: URDF not found")

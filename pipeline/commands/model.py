@@ -12,23 +12,25 @@ from pathlib import Path
 
 import typer
 
+from pipeline.commands import params_option, profile_option
+
 app = typer.Typer(help="model commands", no_args_is_help=True)
 
 
 @app.command("summary")
 def summary(
     policy: str = typer.Option(..., "--policy", help="registered policy name: act, corract, dp"),
-    profile: str = typer.Option(None, help="smoke, cpu or paper (default: params.yaml's)"),
-    params_file: Path = typer.Option(None, "--params", help="params file (default: params.yaml)"),
+    profile: str = profile_option(),
+    params_file: Path = params_option(),
     as_json: bool = typer.Option(False, "--json", help="print JSON instead of a table"),
     seed: int = typer.Option(0, help="seed of the weights and the dummy input"),
 ) -> None:
     """Parameter count and measured shapes of one policy at one profile."""
-    from corract.config import load_params
+    from corract.config import params_from_cli
     from corract.policies.registry import registered_policies
     from corract.policies.summary import summarize_profile
 
-    params = load_params(params_file, profile=profile)
+    params = params_from_cli(params_file, profile)
     if policy not in registered_policies():
         raise KeyError(f"--policy: unknown policy {policy!r}; registered: {registered_policies()}")
     out = summarize_profile(params, policy, seed)

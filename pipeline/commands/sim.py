@@ -11,6 +11,8 @@ from pathlib import Path
 
 import typer
 
+from pipeline.commands import params_option, profile_option
+
 app = typer.Typer(help="sim commands", no_args_is_help=True)
 
 # Policies `sim rollout` can run today; learned policies arrive with the evaluation issue.
@@ -75,8 +77,8 @@ def rollout(
     ),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object to stdout"),
     rows: bool = typer.Option(True, "--rows/--no-rows", help="per-episode rows in the JSON"),
-    profile: str | None = typer.Option(None, help="params profile: smoke, cpu or paper"),
-    params_file: Path | None = typer.Option(None, "--params", help="params.yaml to use"),
+    profile: str | None = profile_option(),
+    params_file: Path | None = params_option(),
 ) -> None:
     """Run seeded episodes and report success rates, MASD and RMS jerk (rad/s^2, rad/s^3).
 
@@ -87,14 +89,14 @@ def rollout(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     import sim
-    from corract.config import load_params
+    from corract.config import params_from_cli
     from sim.expert import ScriptedExpert
     from sim.rollout import run_rollouts, summarize, write_video
 
     _check_choices(policy, scenario)
     if video is not None and video.suffix.lower() != ".mp4":
         raise typer.BadParameter(f"{video}: expected a path ending in .mp4", param_hint="--video")
-    params = load_params(params_file, profile=profile)
+    params = params_from_cli(params_file, profile)
     cell_arg = {} if cell is None else {"cell": cell}
     cfg = params.sim
     err = Console(stderr=True)

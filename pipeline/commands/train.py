@@ -3,7 +3,8 @@
 `corract train run --policy P` trains one policy on the frame-pair cache and writes
 `models/<P>.ckpt` (weights-only loadable, `corract.policies.load_policy`) and `models/<P>.json`
 (final losses, samples/s, epochs, steps, parameter count, wall time), tracking the run in MLflow
-(`pipeline.tracking`). Every default comes from params.yaml and the chosen profile. Lightning's
+(`pipeline.tracking`). Every default comes from params.yaml; every path resolves against the
+working directory. Lightning's
 `last.ckpt` goes to `models/<P>.lightning/`; a rerun made with the same configuration resumes
 from it, otherwise it trains from scratch and prints why (`corract.train.fit`).
 
@@ -16,6 +17,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+
+from pipeline.commands import params_option, profile_option
 
 app = typer.Typer(help="train commands", no_args_is_help=True)
 
@@ -30,29 +33,29 @@ def run(
     policy: str = typer.Option(
         ..., "--policy", help="a registered policy (corract.policies.registry)"
     ),
-    profile: str = typer.Option(None, help="smoke, cpu or paper (default: params.yaml's)"),
+    profile: str = profile_option(),
     pairs: Path = typer.Option(None, help="frame-pair cache (default: paths.pairs)"),
     out: Path = typer.Option(None, help="checkpoint path (default: <models_dir>/<policy>.ckpt)"),
     epochs: int = typer.Option(None, min=1, help="override train.epochs"),
     max_steps: int = typer.Option(None, min=1, help="stop after this many optimizer steps"),
-    params_file: Path = typer.Option(None, "--params", help="params file (default: params.yaml)"),
+    params_file: Path = params_option(),
     track: bool = typer.Option(True, help="log the run to MLflow (pipeline.tracking)"),
     progress: bool = typer.Option(True, help="progress bar and model summary"),
 ) -> None:
     """Train one policy (Lightning), track it in MLflow and write its checkpoint and metrics."""
-    from corract.config import REPO_ROOT, load_params
+    from corract.config import params_from_cli
     from corract.policies.registry import registered_policies
     from corract.schema import ConfigError
 
     try:
-        params = load_params(params_file, profile=profile)
+        params = params_from_cli(params_file, profile)
     except ConfigError as err:
         _fail(str(err))
     known = registered_policies()
     if policy not in known:
         _fail(f"--policy: unknown policy {policy!r}; registered: {', '.join(known)}")
-    pairs = pairs if pairs is not None else REPO_ROOT / params.paths.pairs
-    out = out if out is not None else REPO_ROOT / params.paths.models_dir / f"{policy}.ckpt"
+    pairs = pairs if pairs is not None else Path(params.paths.pairs)
+    out = out if out is not None else Path(params.paths.models_dir) / f"{policy}.ckpt"
     if not pairs.exists():
         _fail(f"{pairs}: frame-pair cache not found; build it with `corract data pairs`")
 
@@ -96,14 +99,14 @@ def run(
 
 @app.command("init-tracking")
 def init_tracking(
-    profile: str = typer.Option(None, help="smoke, cpu or paper"),
-    params_file: Path = typer.Option(None, "--params", help="params file (default: params.yaml)"),
+    profile: str = profile_option(),
+    params_file: Path = params_option(),
 ) -> None:
     """Create the MLflow database and experiment (once, before parallel training runs)."""
-    from corract.config import load_params
+    from corract.config import params_from_cli
     from pipeline import tracking
 
-    params = load_params(params_file, profile=profile)
+    params = params_from_cli(params_file, profile)
     uri = tracking.tracking_uri(params)
     exp_id = tracking.ensure_experiment(uri)
     typer.echo(f"MLflow experiment {tracking.EXPERIMENT!r} (id {exp_id}) at {uri}")

@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 import corract.data.record as rec
-from corract.config import load_params
+from corract.config import compose_params
 from corract.data import read_episode
 from corract.data.ingest import ingest, open_store
 
 
 @pytest.fixture(scope="module")
 def smoke_sim():
-    return load_params(profile="smoke").sim  # 48x64 images
+    return compose_params("smoke").sim  # 48x64 images
 
 
 def test_record_is_deterministic_across_worker_counts(tmp_path: Path, smoke_sim, all_files) -> None:

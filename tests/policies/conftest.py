@@ -5,12 +5,12 @@ from __future__ import annotations
 import pytest
 import torch
 
-from corract.config import load_params
+from corract.config import compose_params
 from corract.policies import PolicyFeatures
 
 
 def _features_for(profile: str) -> PolicyFeatures:
-    p = load_params(profile=profile)
+    p = compose_params(profile)
     return PolicyFeatures(
         cameras=p.sim.cameras,
         image_height=p.data.image_height,

@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from corract.config import InferenceConfig, load_params
+from corract.config import InferenceConfig, compose_params
 from corract.policies import make_policy
 from corract.policies.aggregation import TemporalAggregator, aggregation_weights
 
@@ -68,7 +68,7 @@ def _scripted(policy, chunks):
 def test_select_action_aggregates(smoke_features, convention: str) -> None:
     f = smoke_features
     inf = InferenceConfig(temporal_agg=True, agg_k=0.5, agg_convention=convention)
-    policy = make_policy("act", load_params(profile="smoke").policy_config("act"), f, None, inf)
+    policy = make_policy("act", compose_params("smoke").policy_config("act"), f, None, inf)
     k = f.chunk_size
     chunks = [
         torch.arange(k, dtype=torch.float32).view(1, k, 1).expand(1, k, 7) * (s + 1)
@@ -86,7 +86,7 @@ def test_select_action_aggregates(smoke_features, convention: str) -> None:
 def test_select_action_queue_without_aggregation(smoke_features) -> None:
     f = smoke_features
     inf = InferenceConfig(temporal_agg=False, n_action_steps=3)
-    policy = make_policy("act", load_params(profile="smoke").policy_config("act"), f, None, inf)
+    policy = make_policy("act", compose_params("smoke").policy_config("act"), f, None, inf)
     k = f.chunk_size
     chunks = [
         torch.arange(k, dtype=torch.float32).view(1, k, 1).expand(1, k, 7) + 100 * s

@@ -10,7 +10,7 @@ import pytest
 import torch
 from torch import Tensor, nn
 
-from corract.config import load_params
+from corract.config import compose_params
 from corract.data.pairs import compute_stats
 from corract.policies import make_policy
 from corract.policies.dp.model import crop_images
@@ -23,7 +23,7 @@ def _stats(seed: int = 0) -> tuple[dict, np.ndarray]:
 
 
 def _dp(features, stats, **overrides):
-    p = load_params(profile="smoke")
+    p = compose_params("smoke")
     cfg = dataclasses.replace(p.policy_config("dp"), **overrides)
     return make_policy("dp", cfg, features, stats, p.inference).eval()
 

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 import torch
 
-from corract.config import load_params
+from corract.config import compose_params
 from corract.policies import load_policy, make_policy, save_policy
 from corract.policies.registry import registered_policies
 
@@ -15,7 +15,7 @@ POLICIES = registered_policies()
 
 
 def _policy(name: str, profile: str, features, **overrides):
-    p = load_params(profile=profile)
+    p = compose_params(profile)
     cfg = p.policy_config(name)
     if overrides:
         cfg = dataclasses.replace(cfg, **overrides)
@@ -136,7 +136,7 @@ def test_checkpoint_round_trip(name: str, tmp_path, smoke_features, make_batch) 
         "action_min": [-3.0] * 7,
         "action_max": [4.0] * 7,
     }
-    p = load_params(profile="smoke")
+    p = compose_params("smoke")
     policy = make_policy(name, p.policy_config(name), f, stats, p.inference)
     batch = make_batch(f, 2, prev_cameras=policy.prev_cameras)
     policy.compute_loss(batch)["loss"].backward()  # BatchNorm statistics move in training mode
@@ -231,7 +231,7 @@ def test_shared_backbone_is_one_resnet_run_once(name: str, smoke_features, make_
 
 
 def test_make_policy_errors(smoke_features) -> None:
-    p = load_params(profile="smoke")
+    p = compose_params("smoke")
     with pytest.raises(KeyError, match="unknown policy"):
         make_policy("nope", p.policy_config("act"), smoke_features, None)
     with pytest.raises(TypeError, match="ACTConfig"):

@@ -9,8 +9,9 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from corract.config import REPO_ROOT
 from pipeline.cli import app
+
+REPO_ROOT = Path(__file__).resolve().parents[2]  # the code under test (bench/latency.py)
 
 
 def test_model_summary_cli_reports_measured_shapes() -> None:

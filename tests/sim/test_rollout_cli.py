@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from corract.config import load_params
+from corract.config import compose_params
 from pipeline.cli import app
 from sim.config import CAMERA_NAMES
 from sim.rollout import side_by_side, write_video
@@ -53,7 +53,7 @@ def test_json_has_the_documented_keys(rollout_with_video) -> None:
 
 def test_video_is_a_readable_mp4_of_the_three_views(rollout_with_video) -> None:
     out, video = rollout_with_video
-    cfg = load_params(profile="smoke").sim
+    cfg = compose_params("smoke").sim
     frames = np.stack(list(iio.imiter(video)))  # (T, H, 3W, 3)
     steps = out["per_episode"][0]["steps"]
     assert frames.shape == (steps + 1, cfg.image_height, len(CAMERA_NAMES) * cfg.image_width, 3)

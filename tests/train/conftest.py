@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from corract.config import Params, load_params
+from corract.config import Params, compose_params
 from sim.config import CAMERA_NAMES, JOINT_NAMES
 
 EPISODES, FRAMES = 4, 10
@@ -67,7 +67,7 @@ def _restore_torch_flags():
 
 @pytest.fixture(scope="session")
 def smoke_params() -> Params:
-    return load_params(profile="smoke")
+    return compose_params("smoke")
 
 
 @pytest.fixture(scope="session")

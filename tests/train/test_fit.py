@@ -140,14 +140,14 @@ def test_missing_cache_is_a_clear_error(tmp_path):
     assert f"{missing}: frame-pair cache not found" in res.output
 
 
-def test_tracking_uri_defaults_to_the_repository_sqlite(smoke_params, monkeypatch):
-    from corract.config import REPO_ROOT
+def test_tracking_uri_defaults_to_the_working_directory_sqlite(smoke_params, monkeypatch, tmp_path):
     from pipeline import tracking
 
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    monkeypatch.chdir(tmp_path)  # every path resolves against the working directory
     uri = tracking.tracking_uri(smoke_params)
-    assert uri == f"sqlite:///{REPO_ROOT / smoke_params.paths.mlflow_db}"
-    assert tracking.artifact_location(uri) == (REPO_ROOT / "mlartifacts").as_uri()
+    assert uri == f"sqlite:///{tmp_path / smoke_params.paths.mlflow_db}"
+    assert tracking.artifact_location(uri) == (tmp_path.resolve() / "mlartifacts").as_uri()
     monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://mlflow.example:5000")
     assert tracking.tracking_uri(smoke_params) == "http://mlflow.example:5000"
     assert tracking.artifact_location("http://mlflow.example:5000") is None

@@ -223,10 +223,10 @@ def test_each_policy_optimizer_follows_its_recipe(name: str, profile: str, monke
     betas, eps, weight decay and the schedule."""
     from types import SimpleNamespace
 
-    from corract.config import load_params
+    from corract.config import compose_params
     from corract.policies import PolicyFeatures, make_policy
 
-    params, smoke = load_params(profile=profile), load_params(profile="smoke")
+    params, smoke = compose_params(profile), compose_params("smoke")
     recipe = params.train.recipe_for(name)
     f = PolicyFeatures(
         cameras=smoke.sim.cameras,
@@ -266,10 +266,10 @@ def test_each_policy_optimizer_follows_its_recipe(name: str, profile: str, monke
     if name == "dp":  # diffusion_policy: 1e-4 on all weights, cosine after 500 warm-up steps
         assert (recipe.lr, recipe.backbone_lr, recipe.betas) == (1e-4, 1e-4, (0.95, 0.999))
         assert (recipe.weight_decay, recipe.scheduler) == (1e-6, "cosine")
-        assert recipe.warmup_steps == (500 if profile == "paper" else 100)  # cpu: params.yaml
+        assert recipe.warmup_steps == (500 if profile == "paper" else 100)  # cpu.yaml
         assert 0 < factor < 1
     elif profile == "paper":  # ACT's own recipe
         assert (recipe.lr, recipe.backbone_lr, recipe.weight_decay) == (1e-5, 1e-5, 1e-4)
         assert recipe.scheduler == "constant" and factor == 1.0
-    else:  # the cpu profile's departures (params.yaml): 1e-4 everywhere, clip 10
+    else:  # the cpu profile's departures (conf/profile/cpu.yaml): 1e-4, clip 10
         assert (recipe.lr, recipe.backbone_lr, recipe.grad_clip) == (1e-4, 1e-4, 10.0)

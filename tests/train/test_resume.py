@@ -24,11 +24,11 @@ EPOCHS, PLANNED = 3, 12
 _KILLED_RUN = """
 import dataclasses, os, sys
 import lightning as L
-from corract.config import load_params
+from corract.config import compose_params
 from corract.train import fit
 
 pairs, out, every, kill_at = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-params = load_params(profile="smoke")
+params = compose_params("smoke")
 params = dataclasses.replace(
     params, train=dataclasses.replace(params.train, checkpoint_every_n_steps=every)
 )

@@ -11,7 +11,8 @@
 # episode does not depend on the worker that runs it), eval.workers (evaluate: rows do not depend
 # on the worker count, tested), paths.mlflow_db (train). Stage commands pass their paths
 # explicitly, so `paths.*` are not parameters (but evaluate's latency file, found under
-# paths.bench_dir).
+# paths.bench_dir). A stage's `deps:` cover every project module its command imports
+# (tests/test_dvc_stages.py checks this).
 #
 #   record -> ingest -> pairs -> train@{act,corract,dp} --> evaluate@{policy}-{scenario}
 #                       bench (latency per policy) ------^        limits (spacecraft)
@@ -25,9 +26,20 @@ stages:
     cmd: corract data record --out data/episodes
     deps:
       - sim
-      - corract/data/record.py
-      - corract/data/episode.py
+      - corract/__init__.py
+      - corract/config.py
+      - corract/schema.py
+      - corract/spacecraft.py
+      - corract/data/__init__.py
       - corract/data/atomic.py
+      - corract/data/episode.py
+      - corract/data/ingest.py
+      - corract/data/pairs.py
+      - corract/data/zarr_io.py
+      - corract/data/record.py
+      - pipeline/__init__.py
+      - pipeline/commands/__init__.py
+      - pipeline/commands/data.py
     params:
       - sim
       - data.train_scenario
@@ -40,19 +52,42 @@ stages:
     cmd: corract data ingest data/episodes --out data/episodes.zarr
     deps:
       - data/episodes
-      - corract/data/ingest.py
-      - corract/data/episode.py
-      - corract/data/zarr_io.py
+      - corract/__init__.py
+      - corract/config.py
+      - corract/schema.py
+      - corract/spacecraft.py
+      - corract/data/__init__.py
       - corract/data/atomic.py
+      - corract/data/episode.py
+      - corract/data/ingest.py
+      - corract/data/pairs.py
+      - corract/data/zarr_io.py
+      - sim/__init__.py
+      - sim/config.py
+      - pipeline/__init__.py
+      - pipeline/commands/__init__.py
+      - pipeline/commands/data.py
     outs:
       - data/episodes.zarr
   pairs:
     cmd: corract data pairs --store data/episodes.zarr --out data/pairs.zarr
     deps:
       - data/episodes.zarr
+      - corract/__init__.py
+      - corract/config.py
+      - corract/schema.py
+      - corract/spacecraft.py
+      - corract/data/__init__.py
+      - corract/data/atomic.py
+      - corract/data/episode.py
+      - corract/data/ingest.py
       - corract/data/pairs.py
       - corract/data/zarr_io.py
-      - corract/data/atomic.py
+      - sim/__init__.py
+      - sim/config.py
+      - pipeline/__init__.py
+      - pipeline/commands/__init__.py
+      - pipeline/commands/data.py
     params:
       - data.image_height
       - data.image_width
@@ -70,16 +105,33 @@ stages:
       corract train run --policy ${item.policy} --pairs data/pairs.zarr
       --out models/${item.policy}.ckpt
     deps:
-      - corract/train.py
+      - data/pairs.zarr
+      - corract/__init__.py
       - corract/config.py
-      - corract/policies
-      - corract/nn
-      - corract/data/dataset.py
+      - corract/schema.py
+      - corract/spacecraft.py
+      - corract/callbacks.py
+      - corract/evaluate.py
+      - corract/metrics.py
+      - corract/resume.py
+      - corract/rollout.py
+      - corract/torchio.py
+      - corract/train.py
+      - corract/data/__init__.py
+      - corract/data/atomic.py
+      - corract/data/episode.py
+      - corract/data/ingest.py
       - corract/data/pairs.py
       - corract/data/zarr_io.py
-      - pipeline/tracking.py
+      - corract/data/dataset.py
+      - corract/data/frames.py
+      - corract/nn
+      - corract/policies
+      - sim
+      - pipeline/__init__.py
+      - pipeline/commands/__init__.py
       - pipeline/commands/train.py
-      - data/pairs.zarr
+      - pipeline/tracking.py
     params:
       - train
       - policy.${item.policy}
@@ -113,8 +165,21 @@ stages:
     cmd: python bench/latency.py --params params.yaml --out results/bench/latency_${profile}.json
     deps:
       - bench/latency.py
-      - corract/policies
+      - corract/__init__.py
+      - corract/config.py
+      - corract/schema.py
+      - corract/spacecraft.py
+      - corract/torchio.py
+      - corract/data/__init__.py
+      - corract/data/atomic.py
+      - corract/data/episode.py
+      - corract/data/ingest.py
+      - corract/data/pairs.py
+      - corract/data/zarr_io.py
       - corract/nn
+      - corract/policies
+      - sim/__init__.py
+      - sim/config.py
     params:
       - profile
       - policy
@@ -131,9 +196,23 @@ stages:
   limits:
     cmd: corract limits --out results/limits.json
     deps:
+      - corract/__init__.py
+      - corract/config.py
+      - corract/schema.py
       - corract/spacecraft.py
+      - corract/data/__init__.py
+      - corract/data/atomic.py
+      - corract/data/episode.py
+      - corract/data/ingest.py
+      - corract/data/pairs.py
+      - corract/data/zarr_io.py
+      - sim/__init__.py
+      - sim/config.py
+      - sim/piper.py
+      - sim/assets
+      - pipeline/__init__.py
+      - pipeline/commands/__init__.py
       - pipeline/commands/limits.py
-      - sim/assets/piper_x.urdf
     params:
       - spacecraft
       - sim.masd_limits
@@ -150,15 +229,25 @@ stages:
     deps:
       - models/${item.policy}.ckpt
       - results/bench/latency_${profile}.json
-      - sim
-      - corract/rollout.py
+      - corract/__init__.py
+      - corract/config.py
+      - corract/schema.py
+      - corract/spacecraft.py
       - corract/evaluate.py
       - corract/metrics.py
-      - corract/spacecraft.py
-      - corract/policies
-      - corract/nn
-      - corract/config.py
+      - corract/rollout.py
+      - corract/torchio.py
+      - corract/data/__init__.py
       - corract/data/atomic.py
+      - corract/data/episode.py
+      - corract/data/ingest.py
+      - corract/data/pairs.py
+      - corract/data/zarr_io.py
+      - corract/nn
+      - corract/policies
+      - sim
+      - pipeline/__init__.py
+      - pipeline/commands/__init__.py
       - pipeline/commands/eval.py
       - pipeline/tracking.py
     params:

@@ -51,11 +51,21 @@ def test_profiles_change_sizes() -> None:
     assert smoke.data.episodes < paper.data.episodes
 
 
-def test_params_yaml_is_the_composed_cpu_profile() -> None:
-    """params.yaml is generated: it must be what `corract params use cpu` writes today (edit
-    conf/, then recompose)."""
-    text, params = params_yaml_text("cpu")
-    assert DEFAULT_PARAMS.read_text() == text, "params.yaml is stale: run `corract params use cpu`"
+def _body(text: str) -> str:
+    return "".join(line for line in text.splitlines(True) if not line.startswith("#"))
+
+
+def test_params_yaml_is_the_composition_of_its_profile() -> None:
+    """params.yaml is generated: it must be what `corract params use PROFILE` writes today for
+    the profile it records (cpu as committed; edit conf/, then recompose), header comment aside
+    (`dvc exp run` writes it without one)."""
+    current = DEFAULT_PARAMS.read_text()
+    profile = yaml.safe_load(current)["profile"]
+    text, params = params_yaml_text(profile)
+    assert _body(current) == _body(text), (
+        f"params.yaml differs from conf/ at profile {profile}: recompose it with `corract params "
+        f"use {profile}` (or, holding an experiment's -S overrides, restore it)"
+    )
     assert "profiles" not in yaml.safe_load(text)
     assert dataclasses.replace(load_params(), source="") == dataclasses.replace(params, source="")
 
@@ -74,8 +84,7 @@ def test_dvc_composes_exactly_what_corract_writes(tmp_path: Path) -> None:
     out = tmp_path / "params.yaml"
     compose_and_dump(out, str(DEFAULT_CONF.resolve()), None, "config", str(tmp_path), overrides)
     ours, params = params_yaml_text(None, overrides)
-    body = "".join(line for line in ours.splitlines(True) if not line.startswith("#"))
-    assert out.read_text() == body
+    assert out.read_text() == _body(ours)
     assert (params.profile, params.train.epochs, params.data.episodes) == ("smoke", 3, 2)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from corract.config import load_params
+from corract.config import compose_params
 from corract.evaluate import EvalSpec, episode_row, summarize
 from corract.report import ReportInputError, build_report
 from corract.report.claims import (
@@ -191,7 +191,7 @@ def eval_dir(tmp_path_factory, model) -> Path:
 
 @pytest.fixture(scope="module")
 def smoke():
-    return load_params(profile="smoke")
+    return compose_params("smoke")
 
 
 @pytest.fixture(scope="module")

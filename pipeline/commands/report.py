@@ -16,6 +16,8 @@ from pathlib import Path
 
 import typer
 
+from pipeline.commands import params_option, profile_option
+
 
 def register(app: typer.Typer) -> None:
     """Add `corract report` and `corract compare` to the top-level app."""
@@ -24,8 +26,8 @@ def register(app: typer.Typer) -> None:
     def report_command(
         eval_dir: Path = typer.Option(None, help="eval folders (default params paths.eval_dir)"),
         out: Path = typer.Option(None, help="report folder (default params paths.report_dir)"),
-        params_file: Path = typer.Option(None, "--params", help="params file"),
-        profile: str = typer.Option(None, help="smoke, cpu or paper"),
+        params_file: Path = params_option(),
+        profile: str = profile_option(),
         models_dir: Path = typer.Option(None, help="training summaries (default paths.models_dir)"),
         limits: Path = typer.Option(Path("results/limits.json"), help="`corract limits` output"),
         tracking_uri: str = typer.Option(None, help="MLflow URI (default: the project's)"),
@@ -33,11 +35,11 @@ def register(app: typer.Typer) -> None:
         log: bool = typer.Option(True, "--log/--no-log", help="log the report as an MLflow run"),
     ) -> None:
         """Tables, figures and C1-C6 verdicts from the eval outputs, beside the paper's numbers."""
-        from corract.config import load_params
+        from corract.config import params_from_cli
         from corract.report import build_report
         from pipeline import tracking
 
-        params = load_params(params_file, profile=profile)
+        params = params_from_cli(params_file, profile)
         uri = (tracking_uri or tracking.tracking_uri(params)) if mlflow else None
         out = out or Path(params.paths.report_dir)
         summary = build_report(

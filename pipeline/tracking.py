@@ -152,3 +152,33 @@ def log_result(logger: Any, metrics: dict[str, Any], files: list[Path]) -> None:
             client.log_metric(run_id, f"final/{key}", float(value))
     for path in files:
         client.log_artifact(run_id, str(path))
+
+
+def sweep_tags(environ: Any = None) -> dict[str, str]:
+    """MLflow tags of a run started inside a sweep point (`corract sweep`, pipeline/flows.py);
+    {} outside a sweep. Set them at the run's start: `mlflow.set_tags(tracking.sweep_tags())`.
+
+    The sweep sets, in the environment of each point's `dvc exp run`: CORRACT_SWEEP_ID (the sweep's
+    id) and CORRACT_SWEEP_POINT (JSON: {"id", "sweep", "exp", "overrides"}). Tags:
+    `corract.sweep_id`, `corract.sweep_point` (the point's key), `corract.sweep_exp` (its DVC
+    experiment) and `corract.sweep.<key>` per override (its value as JSON), the names
+    `corract.sweep.sweep_summary` groups by.
+    """
+    import json
+
+    env = os.environ if environ is None else environ
+    sweep = env.get("CORRACT_SWEEP_ID")
+    if not sweep:
+        return {}
+    try:
+        point = json.loads(env.get("CORRACT_SWEEP_POINT") or "{}")
+    except json.JSONDecodeError as err:
+        raise ValueError(f"CORRACT_SWEEP_POINT: not JSON ({err})") from None
+    tags = {
+        "corract.sweep_id": sweep,
+        "corract.sweep_point": str(point.get("id", "")),
+        "corract.sweep_exp": str(point.get("exp", "")),
+    }
+    for key, value in (point.get("overrides") or {}).items():
+        tags[f"corract.sweep.{key}"] = json.dumps(value)
+    return tags

@@ -1,0 +1,237 @@
+"""Sweep grids (corract/sweep.py): validation against the project's params before anything runs,
+points and their DVC overrides, the MLflow tags of a point, summaries across seeds."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from corract.schema import ConfigError
+from corract.sweep import (
+    dvc_params,
+    hydra_override,
+    load_grid,
+    runs_frame,
+    sweep_summary,
+    t975,
+)
+from pipeline.tracking import sweep_tags
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def write_grid(tmp_path: Path, body: dict, name: str = "g.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(body, sort_keys=False))
+    return path
+
+
+# ------------------------------------------------------------------------ the built-in grids
+def test_builtin_grids_validate_against_the_repository_params() -> None:
+    smoke = load_grid("smoke", REPO)
+    assert smoke.profile == "smoke" and [p.overrides for p in smoke.points] == [
+        {"seed": 0},
+        {"seed": 1},
+    ]
+    assert smoke.points[0].set_args("smoke") == ["-S", "profile=smoke", "-S", "seed=0"]
+    seeds = load_grid("seeds", REPO, check_points=False)
+    assert seeds.profile == "cpu" and len(seeds.points) == 3
+    assert seeds.targets == ("evaluate",)  # policies: only the evaluations and what they need
+    assert seeds.points[0].overrides == {"eval.policies": ["act", "corract", "dp"], "seed": 0}
+    gap = load_grid(REPO / "sweeps" / "gap.yaml", REPO, check_points=False)
+    assert [p.overrides["data.pair_gap"] for p in gap.points] == [1, 3, 5]
+    assert gap.points[0].overrides["eval.policies"] == ["corract"]
+
+
+def test_ids_are_stable_and_names_follow_the_content(tmp_path: Path) -> None:
+    body = {"name": "t", "profile": "smoke", "grid": {"seed": [0, 1]}}
+    a = load_grid(write_grid(tmp_path, body), REPO, check_points=False)
+    b = load_grid(write_grid(tmp_path, body, "copy.yaml"), REPO, check_points=False)
+    assert a.sweep_id == b.sweep_id and a.sweep_id.startswith("t-")
+    assert [p.exp_name for p in a.points] == [p.exp_name for p in b.points]
+    # one more seed: a new sweep, but the points it shares keep their experiments
+    body["grid"]["seed"] = [0, 1, 2]
+    c = load_grid(write_grid(tmp_path, body), REPO, check_points=False)
+    assert c.sweep_id != a.sweep_id
+    assert [p.exp_name for p in c.points[:2]] == [p.exp_name for p in a.points]
+
+
+def test_product_order_fixed_first_last_key_fastest(tmp_path: Path) -> None:
+    body = {
+        "name": "t",
+        "profile": "smoke",
+        "fixed": {"train.epochs": 2},
+        "grid": {"seed": [0, 1], "inference.agg_k": [0.01, 0.1]},
+    }
+    s = load_grid(write_grid(tmp_path, body), REPO, check_points=False)
+    assert [tuple(p.overrides.values()) for p in s.points] == [
+        (2, 0, 0.01),
+        (2, 0, 0.1),
+        (2, 1, 0.01),
+        (2, 1, 0.1),
+    ]
+    assert s.swept == ("seed", "inference.agg_k")
+
+
+def test_hydra_override_values() -> None:
+    assert hydra_override("a.b", 3) == "a.b=3"
+    assert hydra_override("a", 1e-4) == "a=0.0001"
+    assert hydra_override("a", True) == "a=true"
+    assert hydra_override("a", None) == "a=null"
+    assert hydra_override("a", "it's") == "a='it\\'s'"
+    assert hydra_override("a", ["x", 1]) == "a=['x',1]"
+
+
+def test_overrides_reach_params_as_dvc_writes_them() -> None:
+    point = load_grid("seeds", REPO, check_points=False).points[1]
+    mapping = dvc_params(REPO, point.set_args("cpu")[1::2])
+    assert mapping["seed"] == 1 and mapping["profile"] == "cpu"
+    assert mapping["eval"]["policies"] == ["act", "corract", "dp"]
+
+
+# ---------------------------------------------------------------------------- bad grids
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ({"name": "t", "grid": {"data.pair_gapp": [1, 3]}}, r"grid.data.pair_gapp: no such key.*"),
+        ({"name": "t", "grid": {"seed": []}}, r"grid.seed: empty list"),
+        ({"name": "t", "grid": {}}, r"grid: empty"),
+        ({"name": "t", "grid": {"data.pair_gap": [1, "three"]}}, r"pair_gap\[1\]: expected an int"),
+        ({"name": "t", "grid": {"inference.temporal_agg": [1]}}, r"expected true or false"),
+        ({"name": "t", "grid": {"data": [1]}}, r"grid.data\[0\]: expected a key inside"),
+        ({"name": "t", "grid": {"seed": 3}}, r"grid.seed: Input should be a valid list"),
+        ({"name": "t", "grid": {"seed": [0]}, "seeds": 1}, r"seeds: Extra inputs"),
+        ({"name": "t", "profile": "huge", "grid": {"seed": [0]}}, r"profile: no profile 'huge'"),
+        ({"name": "t", "grid": {"profile": ["smoke"]}}, r"top-level `profile:`"),
+        ({"name": "t", "fixed": {"seed": 1}, "grid": {"seed": [0]}}, r"in both fixed and grid"),
+        ({"name": "t", "grid": {"seed": [0, 0]}}, r"repeated value"),
+        ({"name": "a b", "grid": {"seed": [0]}}, r"name: expected letters"),
+        ({"name": "t", "runner": {"kind": "slurm"}, "grid": {"seed": [0]}}, r"runner.kind"),
+        ({"name": "t", "policies": ["acts"], "grid": {"seed": [0]}}, r"policies: unknown"),
+        # the right type but out of range: caught by composing the point and building Params
+        ({"name": "t", "grid": {"data.pair_gap": [1, 0]}}, r"point 1 .*pair_gap must be"),
+    ],
+)
+def test_bad_grid_is_a_clear_error(tmp_path: Path, body: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_grid(write_grid(tmp_path, body), REPO)
+
+
+def test_missing_grid_names_the_builtin_ones(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match=r"built-in grids: .*seeds"):
+        load_grid("nope", REPO)
+
+
+def test_hydra_projects_validate_against_the_composition(tmp_path: Path) -> None:
+    """With hydra.enabled, the keys and types are those of conf/ composed for the profile."""
+    (tmp_path / ".dvc").mkdir()
+    (tmp_path / ".dvc" / "config").write_text("[hydra]\n    enabled = true\n")
+    conf = tmp_path / "conf"
+    (conf / "profile").mkdir(parents=True)
+    (conf / "config.yaml").write_text(
+        "defaults:\n  - _self_\n  - profile: cpu\nprofile: ???\nseed: 0\ndata: {pair_gap: 1}\n"
+    )
+    for name, extra in (("cpu", ""), ("smoke", "data: {pair_gap: 2}\n")):
+        (conf / "profile" / f"{name}.yaml").write_text(
+            f"# @package _global_\nprofile: {name}\n{extra}"
+        )
+    good = write_grid(tmp_path, {"name": "t", "profile": "smoke", "grid": {"seed": [0, 1]}})
+    s = load_grid(good, tmp_path, check_points=False)
+    assert dvc_params(tmp_path, ["profile=smoke"])["data"]["pair_gap"] == 2
+    assert dvc_params(tmp_path, s.points[1].set_args("smoke")[1::2])["seed"] == 1
+    with pytest.raises(ConfigError, match="no profile 'paper'; available: \\['cpu', 'smoke'\\]"):
+        load_grid(write_grid(tmp_path, {"name": "t", "profile": "paper", "grid": {"seed": [0]}}),
+                  tmp_path, check_points=False)  # fmt: skip
+    with pytest.raises(ConfigError, match=r"data.chunk: no such key.*known here: pair_gap"):
+        load_grid(write_grid(tmp_path, {"name": "t", "grid": {"data.chunk": [1]}}), tmp_path,
+                  check_points=False)  # fmt: skip
+
+
+# ------------------------------------------------------------------------- MLflow tags
+def test_sweep_tags_from_the_environment() -> None:
+    assert sweep_tags({}) == {}
+    point = load_grid("gap", REPO, check_points=False).points[2]
+    env = {"CORRACT_SWEEP_ID": "gap-x", "CORRACT_SWEEP_POINT": point.env_json("gap-x")}
+    tags = sweep_tags(env)
+    assert tags["corract.sweep_id"] == "gap-x"
+    assert tags["corract.sweep_point"] == point.key
+    assert tags["corract.sweep_exp"] == point.exp_name
+    assert tags["corract.sweep.data.pair_gap"] == "5"
+    assert json.loads(tags["corract.sweep.eval.policies"]) == ["corract"]
+    with pytest.raises(ValueError, match="CORRACT_SWEEP_POINT: not JSON"):
+        sweep_tags({"CORRACT_SWEEP_ID": "x", "CORRACT_SWEEP_POINT": "{"})
+
+
+# ---------------------------------------------------------------------------- summaries
+def test_t_quantiles() -> None:
+    assert t975(2) == pytest.approx(4.3027, abs=1e-4)
+    assert t975(60) == pytest.approx(2.0003, abs=1e-3)
+    assert t975(1000) == pytest.approx(1.9623, abs=1e-3)
+    assert math.isnan(t975(0))
+
+
+def test_sweep_summary_across_seeds_per_policy_and_scenario() -> None:
+    rows = []
+    for seed, (a, b) in enumerate([(0.5, 0.1), (0.7, 0.2), (0.9, 0.3)]):
+        for policy, value in (("act", a), ("corract", b)):
+            rows.append(
+                {
+                    "tags.policy": policy,
+                    "tags.scenario": "standard",
+                    "tags.corract.sweep.seed": str(seed),
+                    "tags.corract.sweep.eval.policies": '["act", "corract"]',  # fixed: no group
+                    "metrics.success_rate": value,
+                    "metrics.episodes": 20,
+                }
+            )
+    out = sweep_summary(pd.DataFrame(rows))
+    assert list(out.columns) == [
+        "policy", "scenario", "metric", "n", "mean", "std", "ci95_low", "ci95_high",
+    ]  # fmt: skip
+    act = out[(out.policy == "act") & (out.metric == "success_rate")].iloc[0]
+    assert act.n == 3 and act["mean"] == pytest.approx(0.7) and act["std"] == pytest.approx(0.2)
+    half = 4.3027 * 0.2 / math.sqrt(3)
+    assert act.ci95_low == pytest.approx(0.7 - half, abs=1e-4)
+    assert act.ci95_high == pytest.approx(0.7 + half, abs=1e-4)
+    episodes = out[(out.policy == "corract") & (out.metric == "episodes")].iloc[0]
+    assert episodes["std"] == 0.0 and episodes.ci95_low == 20.0
+
+
+def test_sweep_summary_groups_by_the_other_swept_keys() -> None:
+    manifest = {
+        "sweep_id": "gap-1",
+        "swept": ["data.pair_gap", "seed"],
+        "points": [
+            {
+                "key": f"k{gap}{seed}",
+                "exp_name": f"gap-k{gap}{seed}",
+                "overrides": {"data.pair_gap": gap, "seed": seed},
+                "metrics": {
+                    "results/eval/corract-standard/metrics.json": {
+                        "policy": "corract",
+                        "scenario": "standard",
+                        "success_rate": gap / 10 + seed / 100,
+                        "success_ci95": [0.0, 1.0],  # not a number: left out
+                    },
+                    "models/corract.json": {"policy": "corract", "train_loss": 1.0},
+                },
+            }
+            for gap in (1, 3)
+            for seed in (0, 1)
+        ],
+    }
+    df = runs_frame(manifest)
+    assert len(df) == 8
+    out = sweep_summary(df)
+    rate = out[out.metric == "success_rate"].sort_values("data.pair_gap")
+    assert list(rate["data.pair_gap"]) == [1, 3]
+    assert list(rate.n) == [2, 2]
+    assert list(rate["mean"]) == pytest.approx([0.105, 0.305])
+    loss = out[out.metric == "train_loss"]
+    assert set(loss.scenario) == {""} and list(loss.n) == [2, 2]
+    assert "success_ci95" not in set(out.metric)

@@ -8,6 +8,7 @@ import pipeline  # noqa: F401  (telemetry defaults)
 from pipeline.commands import data, model, sim, train
 from pipeline.commands import eval as eval_cmd
 from pipeline.commands import limits as limits_cmd
+from pipeline.commands import sweep as sweep_cmd
 
 app = typer.Typer(
     help="corract: inter-frame correlation ACT on a simulated capture bench.",
@@ -18,6 +19,7 @@ app.add_typer(sim.app, name="sim", help="Run the simulated bench (rollouts, vide
 app.add_typer(data.app, name="data", help="Record, ingest and cache demonstrations.")
 app.add_typer(train.app, name="train", help="Train policies (Lightning, MLflow-tracked).")
 app.add_typer(model.app, name="model", help="Inspect policies (summary).")
+app.add_typer(sweep_cmd.app, name="sweep", help="Sweeps of DVC experiments (Prefect); summaries.")
 eval_cmd.register(app)
 limits_cmd.register(app)
 

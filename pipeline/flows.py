@@ -1,0 +1,501 @@
+"""Prefect flows: `sweep` (a grid of DVC experiments) and `evaluate_episodes` (one evaluation's
+episodes fanned out as tasks).
+
+Sweep (`corract sweep GRID`): the grid file is validated first (`corract.sweep.load_grid`: a bad
+grid is an error before any server starts or anything runs). Each point is then one Prefect task
+running `dvc exp run --temp -n <name>-<key> -S profile=P -S key=value ... [targets]` in the
+project, with the sweep's id and the point in the environment (CORRACT_SWEEP_ID,
+CORRACT_SWEEP_POINT: the stages' MLflow runs tag themselves with `pipeline.tracking.sweep_tags`)
+and MLFLOW_TRACKING_URI set to the project's store (a `--temp` copy would otherwise track into
+itself). A point whose experiment already exists on the current baseline commit is skipped; a
+point whose experiment is gone is rerun, its unchanged stages restored from DVC's run cache.
+When the points are done the flow reads every point's metrics (`dvc exp show --json`), logs one
+MLflow run per point (`sweep-<exp>`: tags corract.sweep_id / corract.sweep_point / kind
+sweep-point, the overrides as params, the metrics as `<file>/<name>`; not twice for one sweep and
+point), and writes the manifest `results/sweeps/<sweep id>.json` (points, experiments, metrics)
+that `corract sweep summary ID` reads; each point's DVC output goes to
+`results/sweeps/<sweep id>/<exp>.log`.
+
+Task runners (`task_runner`): threads (default) or processes on this machine, `workers` points
+at a time; a Dask cluster (prefect-dask): a scheduler's address, or without one a LocalCluster of
+`workers` processes on 127.0.0.1; Ray (prefect-ray, not installed here): a cluster's address.
+Every worker of a remote cluster needs the project checked out at the same path (a shared file
+system) with dvc on its PATH: a point runs `dvc exp run` in `project` wherever its task lands.
+
+No training happens in a Prefect task's process: a point's stages run in `dvc exp run`'s own
+processes, and multi-GPU training (Lightning DDP) is launched by its stage command (torchrun,
+srun), never by `Trainer.fit` inside a task (this module imports neither torch nor Lightning).
+
+Without PREFECT_API_URL a flow runs against a temporary local server (127.0.0.1) with its
+database under PREFECT_HOME (`.prefect/` of the project, pipeline/__init__.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from prefect import flow, get_run_logger, task
+from prefect.cache_policies import NO_CACHE
+
+import pipeline  # noqa: F401  (telemetry defaults, PREFECT_HOME)
+from corract.schema import ConfigError
+from corract.sweep import TAG_POINT, TAG_SWEEP, Point, RunnerSpec, Sweep, load_grid
+
+SWEEP_ID_ENV = "CORRACT_SWEEP_ID"
+SWEEP_POINT_ENV = "CORRACT_SWEEP_POINT"
+MANIFEST_DIR = Path("results") / "sweeps"
+LOCK_RETRIES = 5  # `dvc exp run` starts that found DVC's repository lock held by another point
+
+
+# --------------------------------------------------------------------------- task runners
+def task_runner(spec: RunnerSpec) -> Any:
+    """The Prefect task runner of a `RunnerSpec`."""
+    if spec.kind == "threads":
+        from prefect.task_runners import ThreadPoolTaskRunner
+
+        return ThreadPoolTaskRunner(max_workers=spec.workers)
+    if spec.kind == "processes":
+        from prefect.task_runners import ProcessPoolTaskRunner
+
+        return ProcessPoolTaskRunner(max_workers=spec.workers)
+    if spec.kind == "dask":
+        try:
+            from prefect_dask import DaskTaskRunner
+        except ImportError:
+            raise ConfigError("runner dask needs prefect-dask: pip install prefect-dask") from None
+        if spec.address:
+            return DaskTaskRunner(address=spec.address)
+        return DaskTaskRunner(
+            cluster_class="distributed.LocalCluster",
+            cluster_kwargs={
+                "n_workers": spec.workers,
+                "threads_per_worker": 1,
+                "processes": True,
+                "host": "127.0.0.1",
+                "dashboard_address": None,
+            },
+        )
+    if spec.kind == "ray":
+        try:
+            from prefect_ray import RayTaskRunner
+        except ImportError:
+            raise ConfigError("runner ray needs prefect-ray: pip install prefect-ray") from None
+        return RayTaskRunner(address=spec.address) if spec.address else RayTaskRunner()
+    raise ConfigError(f"unknown runner {spec.kind!r}")
+
+
+# ------------------------------------------------------------------------ git, dvc, mlflow
+def dvc_command() -> list[str]:
+    """`dvc` of this interpreter's environment (whatever is first on PATH)."""
+    return [sys.executable, "-m", "dvc"]
+
+
+def _git(project: str | os.PathLike, *args: str) -> str:
+    out = subprocess.run(["git", *args], cwd=project, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        raise RuntimeError(f"git {' '.join(args)} in {project}: {out.stderr.strip()}")
+    return out.stdout.strip()
+
+
+def baseline(project: str | os.PathLike) -> str:
+    """The commit experiments are based on (HEAD)."""
+    return _git(project, "rev-parse", "HEAD")
+
+
+def exp_ref(project: str | os.PathLike, name: str, base: str | None = None) -> str | None:
+    """The commit of experiment `name` on the baseline (default HEAD), None if there is none."""
+    base = base or baseline(project)
+    ref = f"refs/exps/{base[:2]}/{base[2:]}/{name}"
+    return _git(project, "for-each-ref", "--format=%(objectname)", ref) or None
+
+
+def project_tracking_uri(project: str | os.PathLike) -> str:
+    """MLFLOW_TRACKING_URI, else the project's SQLite store (`paths.mlflow_db` of params.yaml)."""
+    env = os.environ.get("MLFLOW_TRACKING_URI")
+    if env:
+        return env
+    import yaml
+
+    params = Path(project) / "params.yaml"
+    raw = (yaml.safe_load(params.read_text()) if params.is_file() else None) or {}
+    db = Path(((raw.get("paths") or {}).get("mlflow_db")) or "mlflow.db")
+    db = db if db.is_absolute() else Path(project).resolve() / db
+    return f"sqlite:///{db}"
+
+
+def manifest_path(project: str | os.PathLike, sweep_id: str) -> Path:
+    return Path(project) / MANIFEST_DIR / f"{sweep_id}.json"
+
+
+# ---------------------------------------------------------------------------- one point
+def run_point(
+    point: Point,
+    sweep_id: str,
+    profile: str,
+    targets: Sequence[str],
+    project: str,
+    dvc: Sequence[str] | None = None,
+    tracking: str | None = None,
+    log_dir: str | None = None,
+) -> dict[str, Any]:
+    """Run one point as a DVC experiment unless it exists; returns its outcome.
+
+    `dvc exp run --temp -n <exp> -S profile=<profile> -S k=v ... [targets]` in `project`, with
+    CORRACT_SWEEP_ID, CORRACT_SWEEP_POINT and MLFLOW_TRACKING_URI (`tracking`) in its
+    environment; the output goes to `<log_dir>/<exp>.log`. Raises RuntimeError (with the last
+    lines of the output) if the experiment fails.
+    """
+    start = time.monotonic()
+    base = baseline(project)
+    rev = exp_ref(project, point.exp_name, base)
+    outcome = {
+        "index": point.index,
+        "key": point.key,
+        "exp_name": point.exp_name,
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+    }
+    if rev is not None:
+        return {**outcome, "status": "skipped", "rev": rev, "seconds": 0.0}
+    cmd = [*(dvc or dvc_command()), "exp", "run", "--temp", "-n", point.exp_name]
+    cmd += [*point.set_args(profile), *targets]
+    env = {**os.environ, SWEEP_ID_ENV: sweep_id, SWEEP_POINT_ENV: point.env_json(sweep_id)}
+    if tracking:
+        env["MLFLOW_TRACKING_URI"] = tracking
+    log = Path(log_dir or Path(project) / MANIFEST_DIR / sweep_id) / f"{point.exp_name}.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    for attempt in range(LOCK_RETRIES + 1):
+        proc = subprocess.run(
+            cmd, cwd=project, env=env, capture_output=True, text=True, check=False
+        )
+        with log.open("a") as f:
+            f.write(f"$ {' '.join(cmd)}\n{proc.stdout}{proc.stderr}\n")
+        rev = exp_ref(project, point.exp_name, base)
+        if proc.returncode == 0 and rev is not None:
+            break
+        locked = "Unable to acquire lock" in proc.stdout + proc.stderr
+        if not locked or rev is not None or attempt == LOCK_RETRIES:
+            tail = "\n".join((proc.stdout + proc.stderr).strip().splitlines()[-15:])
+            raise RuntimeError(
+                f"point {point.index} ({point.exp_name}): `{' '.join(cmd)}` exited with "
+                f"{proc.returncode} (full output: {log}):\n{tail}"
+            )
+        time.sleep(2.0 * (attempt + 1))  # another point holds DVC's lock while it starts
+    return {**outcome, "status": "ran", "rev": rev, "seconds": round(time.monotonic() - start, 3)}
+
+
+@task(name="sweep-point", cache_policy=NO_CACHE)
+def point_task(
+    point: Point,
+    sweep_id: str,
+    profile: str,
+    targets: Sequence[str],
+    project: str,
+    dvc: Sequence[str] | None,
+    tracking: str | None,
+) -> dict[str, Any]:
+    """A Prefect task per point (`run_point`)."""
+    logger = get_run_logger()
+    logger.info("point %d %s: %s", point.index, point.exp_name, point.overrides)
+    out = run_point(point, sweep_id, profile, targets, project, dvc, tracking)
+    logger.info("point %d %s: %s (%.1f s)", point.index, out["exp_name"], out["status"],
+                out["seconds"])  # fmt: skip
+    return out
+
+
+def exp_metrics(project: str | os.PathLike, dvc: Sequence[str] | None = None) -> dict[str, Any]:
+    """{experiment name: {metrics file: its data}} of the baseline's experiments."""
+    proc = subprocess.run(
+        [*(dvc or dvc_command()), "exp", "show", "--json"],
+        cwd=project,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"dvc exp show --json in {project}: {proc.stderr.strip()[-2000:]}")
+    out: dict[str, Any] = {}
+    for base in json.loads(proc.stdout or "[]"):
+        for exp in base.get("experiments") or []:
+            for rev in exp.get("revs") or []:
+                name = rev.get("name") or exp.get("name")
+                data = rev.get("data") or {}
+                metrics = {
+                    file: entry.get("data")
+                    for file, entry in (data.get("metrics") or {}).items()
+                    if isinstance(entry, dict) and "data" in entry
+                }
+                out[name] = {"rev": rev.get("rev"), "metrics": metrics}
+    return out
+
+
+_METRIC_KEY = re.compile(r"[^\w\-. /]")
+
+
+def _metric_items(metrics: dict[str, Any]) -> dict[str, float]:
+    from corract.sweep import _flat_numbers
+
+    items = {}
+    for file, data in metrics.items():
+        if isinstance(data, dict):
+            stem = file.removesuffix(".json").removesuffix(".yaml")
+            for name, value in _flat_numbers(data).items():
+                items[_METRIC_KEY.sub("_", f"{stem}/{name}")[:250]] = value
+    return items
+
+
+def log_point_runs(uri: str, sweep: Sweep, points: list[dict[str, Any]]) -> list[str]:
+    """One MLflow run per point (none for a point this sweep has logged already): its ids."""
+    from mlflow import MlflowClient
+    from mlflow.entities import Metric, Param
+
+    from pipeline import tracking
+
+    exp_id = tracking.ensure_experiment(uri)
+    client = MlflowClient(tracking_uri=uri)
+    done = {
+        r.data.tags.get(TAG_POINT)
+        for r in client.search_runs(
+            [exp_id],
+            filter_string=f"tags.`{TAG_SWEEP}` = '{sweep.sweep_id}' and tags.kind = 'sweep-point'",
+            max_results=10_000,
+        )
+        if r.info.status == "FINISHED"
+    }
+    ids = []
+    now = int(time.time() * 1000)
+    for p in points:
+        if p["key"] in done or p.get("status") == "failed":
+            continue
+        run = client.create_run(
+            exp_id,
+            run_name=f"sweep-{p['exp_name']}",
+            tags={
+                TAG_SWEEP: sweep.sweep_id,
+                TAG_POINT: p["key"],
+                "corract.sweep_exp": p["exp_name"],
+                "kind": "sweep-point",
+                "profile": sweep.profile,
+                "dvc_rev": p.get("rev") or "",
+                "git_commit": p.get("baseline") or "",
+            },
+        )
+        params = [Param(k, json.dumps(v)[:6000]) for k, v in p["overrides"].items()]
+        params.append(Param("profile", sweep.profile))
+        metrics = [Metric(k, v, now, 0) for k, v in _metric_items(p.get("metrics") or {}).items()]
+        for i in range(0, max(len(metrics), 1), 900):  # MLflow takes 1000 entities per batch
+            client.log_batch(
+                run.info.run_id, metrics=metrics[i : i + 900], params=params if i == 0 else []
+            )
+        client.set_terminated(run.info.run_id)
+        ids.append(run.info.run_id)
+    return ids
+
+
+def write_manifest(project: str | os.PathLike, sweep: Sweep, points: list[dict[str, Any]]) -> Path:
+    """results/sweeps/<sweep id>.json, atomically."""
+    from corract.data.atomic import atomic_file
+
+    path = manifest_path(project, sweep.sweep_id)
+    body = {
+        "sweep_id": sweep.sweep_id,
+        "name": sweep.name,
+        "description": sweep.description,
+        "grid": sweep.source,
+        "profile": sweep.profile,
+        "targets": list(sweep.targets),
+        "swept": list(sweep.swept),
+        "written": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "points": points,
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_file(path) as tmp:
+        tmp.write_text(json.dumps(body, indent=2, default=str) + "\n")
+    return path
+
+
+# ------------------------------------------------------------------------------- the sweep
+@flow(name="corract-sweep", log_prints=True)
+def sweep(
+    grid: str,
+    project: str = ".",
+    check_points: bool = True,
+    dvc: list[str] | None = None,
+) -> dict[str, Any]:
+    """Run every point of GRID as a DVC experiment (see the module docstring); the manifest."""
+    logger = get_run_logger()
+    project = str(Path(project).resolve())
+    s = load_grid(grid, project, check_points=check_points)  # a bad grid: nothing runs
+    uri = project_tracking_uri(project)
+    from pipeline import tracking
+
+    tracking.ensure_experiment(uri)  # before parallel stages open the store
+    base = baseline(project)
+    logger.info("sweep %s: %d points on %s", s.sweep_id, len(s.points), base[:12])
+    futures = [
+        point_task.with_options(task_run_name=f"point-{p.index}-{p.exp_name}").submit(
+            p, s.sweep_id, s.profile, list(s.targets), project, dvc, uri
+        )
+        for p in s.points
+    ]
+    outcomes, errors = [], []
+    for p, fut in zip(s.points, futures, strict=True):
+        try:
+            outcomes.append(fut.result())
+        except Exception as err:
+            errors.append(str(err))
+            outcomes.append(
+                {"index": p.index, "key": p.key, "exp_name": p.exp_name, "status": "failed",
+                 "error": str(err)[-4000:]}
+            )  # fmt: skip
+    shown = exp_metrics(project, dvc)
+    points = []
+    for p, out in zip(s.points, outcomes, strict=True):
+        found = shown.get(p.exp_name) or {}
+        points.append(
+            {**out, "overrides": p.overrides, "baseline": base,
+             "metrics": found.get("metrics") or {}}
+        )  # fmt: skip
+    log_point_runs(uri, s, points)
+    path = write_manifest(project, s, points)
+    ran = sum(p["status"] == "ran" for p in points)
+    skipped = sum(p["status"] == "skipped" for p in points)
+    logger.info("sweep %s: %d ran, %d skipped, %d failed -> %s",
+                s.sweep_id, ran, skipped, len(errors), path)  # fmt: skip
+    if errors:
+        raise RuntimeError(
+            f"sweep {s.sweep_id}: {len(errors)} of {len(points)} point(s) failed "
+            f"(manifest {path}):\n" + "\n".join(errors)
+        )
+    return {"sweep_id": s.sweep_id, "manifest": str(path), "points": points}
+
+
+def run_sweep(
+    grid: str | os.PathLike,
+    project: str | os.PathLike = ".",
+    runner: RunnerSpec | None = None,
+    dvc: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """Validate GRID, then run the `sweep` flow with its task runner (`runner`, else the grid
+    file's). A bad grid raises ConfigError before Prefect starts anything."""
+    s = load_grid(grid, project)
+    spec = runner or s.runner
+    flow_ = sweep.with_options(task_runner=task_runner(spec), flow_run_name=f"sweep-{s.sweep_id}")
+    return flow_(
+        grid=str(Path(s.source).resolve()),
+        project=str(Path(project).resolve()),
+        check_points=False,  # just done
+        dvc=list(dvc) if dvc else None,
+    )
+
+
+def sweep_runs(project: str | os.PathLike, sweep_id: str, source: str = "auto") -> Any:
+    """The runs of a sweep, in the layout `corract.sweep.sweep_summary` reads.
+
+    source "manifest": the metrics files of every point (results/sweeps/<id>.json; a file with
+    `policy` and `scenario` entries, as corract's evaluation metrics have, is one row of that
+    policy and scenario); "mlflow": the tracking store's runs tagged with the sweep's id (the
+    stages' runs, once they set `pipeline.tracking.sweep_tags`; not the sweep-point runs);
+    "auto": the manifest if there is one.
+    """
+    from corract.sweep import runs_frame
+
+    path = manifest_path(project, sweep_id)
+    if source not in ("auto", "manifest", "mlflow"):
+        raise ValueError(f"source: expected auto, manifest or mlflow, got {source!r}")
+    if source == "manifest" or (source == "auto" and path.is_file()):
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no manifest of sweep {sweep_id!r}")
+        return runs_frame(json.loads(path.read_text()))
+    import mlflow
+
+    from pipeline import tracking
+
+    uri = project_tracking_uri(project)
+    mlflow.set_tracking_uri(uri)
+    runs = mlflow.search_runs(
+        experiment_names=[tracking.EXPERIMENT],
+        filter_string=f"tags.`{TAG_SWEEP}` = '{sweep_id}'",
+        max_results=50_000,
+    )
+    if len(runs) and "tags.kind" in runs.columns:
+        runs = runs[runs["tags.kind"] != "sweep-point"]
+    if not len(runs):
+        raise FileNotFoundError(f"{uri}: no runs tagged {TAG_SWEEP}={sweep_id!r}")
+    return runs
+
+
+def point_status(project: str | os.PathLike, s: Sweep) -> list[tuple[Point, str | None]]:
+    """Each point and its experiment's commit on the current baseline (None: not run)."""
+    base = baseline(project)
+    return [(p, exp_ref(project, p.exp_name, base)) for p in s.points]
+
+
+# -------------------------------------------------------- evaluation episodes as Prefect tasks
+def episode_shards(spec: Any, size: int) -> list[tuple[int, Any]]:
+    """`spec` cut into (offset, spec) shards of at most `size` episodes of one cell each.
+
+    A shard's episode i is the whole evaluation's episode offset + i, so a shard keeps the
+    traces and videos of the episodes the whole evaluation would keep (keep_traces, record).
+    """
+    if size < 1:
+        raise ValueError("shard size must be at least 1")
+    shards = []
+    n = len(spec.seeds)
+    for c, cell in enumerate(spec.cells):
+        for j in range(0, n, size):
+            seeds = tuple(spec.seeds[j : j + size])
+            offset = c * n + j
+            shards.append(
+                (
+                    offset,
+                    dataclasses.replace(
+                        spec,
+                        cells=(cell,),
+                        seeds=seeds,
+                        keep_traces=min(max(spec.keep_traces - offset, 0), len(seeds)),
+                        record=min(max(spec.record - offset, 0), len(seeds)),
+                    ),
+                )
+            )
+    return shards
+
+
+@task(name="episodes", cache_policy=NO_CACHE)
+def episodes_task(offset: int, shard: Any) -> list[dict[str, Any]]:
+    """One shard's episodes in this worker (`corract.evaluate.evaluate`, one process)."""
+    from corract import evaluate as ev
+
+    results = ev.evaluate(shard, workers=1)
+    for r in results:
+        r["index"] += offset
+    return results
+
+
+@flow(name="corract-evaluate")
+def evaluate_episodes(spec: Any, shard_size: int = 1) -> list[dict[str, Any]]:
+    """Every episode of `spec` (a `corract.evaluate.EvalSpec`), one task per shard: the same
+    list `corract.evaluate.evaluate(spec)` returns, in episode order."""
+    futures = [
+        episodes_task.submit(offset, shard) for offset, shard in episode_shards(spec, shard_size)
+    ]
+    results = [r for fut in futures for r in fut.result()]
+    return sorted(results, key=lambda r: r["index"])
+
+
+def evaluate_with_prefect(spec: Any, runner: RunnerSpec, shard_size: int = 1) -> list[dict]:
+    """`corract.evaluate.evaluate(spec)` with the episodes spread by `runner` (processes, a Dask
+    cluster, Ray). Threads share one process (the evaluation's worker state is per process):
+    only with workers 1."""
+    if runner.kind == "threads" and runner.workers > 1:
+        raise ConfigError("evaluation episodes need process isolation: runner processes or dask")
+    return evaluate_episodes.with_options(task_runner=task_runner(runner))(spec, shard_size)

@@ -1,0 +1,256 @@
+"""The sweep flow (pipeline/flows.py) end to end on a tiny DVC project, under Prefect's test
+harness: the smoke grid's two points become DVC experiments with their metrics and MLflow runs
+tagged with the sweep's id; a rerun skips both; a bad grid fails before anything runs; a Dask
+LocalCluster on 127.0.0.1 gives the local runner's metrics; evaluation episodes fan out as tasks.
+
+The tiny project has this repository's params (conf/ with Hydra when this repository composes
+params.yaml that way, else params.yaml), so the grid is validated as for the real pipeline, and
+one cheap stage (toy.py) standing in for the pipeline: it reads params.yaml, writes metrics.json
+and logs an MLflow run with `pipeline.tracking.sweep_tags()`.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from corract.schema import ConfigError
+from corract.sweep import RunnerSpec, dvc_params, load_grid, sweep_summary
+
+REPO = Path(__file__).resolve().parents[1]
+SMOKE = REPO / "sweeps" / "smoke.yaml"
+
+TOY = """\
+import json, os
+import yaml
+p = yaml.safe_load(open("params.yaml"))
+score = p["seed"] * 10 + p["data"]["pair_gap"] + p["data"]["chunk_size"] / 100
+metrics = {"policy": "toy", "scenario": "flat", "score": score, "seed": p["seed"]}
+json.dump(metrics, open("metrics.json", "w"))
+import mlflow
+from pipeline.tracking import sweep_tags
+mlflow.set_experiment("corract")
+with mlflow.start_run(run_name="toy"):
+    mlflow.set_tags({"kind": "toy", **sweep_tags()})
+    mlflow.log_metric("score", score)
+"""
+
+
+def _run(cmd: list[str], cwd: Path) -> None:
+    subprocess.run(cmd, cwd=cwd, check=True, capture_output=True, text=True)
+
+
+def make_project(root: Path) -> Path:
+    """git + dvc init, the repository's params, one stage (toy.py), committed."""
+    root.mkdir(parents=True)
+    _run(["git", "init", "-q"], root)
+    _run(["git", "config", "user.email", "test@example.com"], root)
+    _run(["git", "config", "user.name", "test"], root)
+    _run([sys.executable, "-m", "dvc", "init", "-q"], root)
+    from corract.sweep import hydra_config
+
+    shutil.copyfile(REPO / "params.yaml", root / "params.yaml")
+    if hydra_config(REPO) is not None:
+        shutil.copytree(REPO / "conf", root / "conf")
+        _run([sys.executable, "-m", "dvc", "config", "hydra.enabled", "true"], root)
+    (root / "toy.py").write_text(TOY)
+    (root / "dvc.yaml").write_text(
+        "stages:\n  toy:\n"
+        f"    cmd: {sys.executable} toy.py\n"
+        "    deps: [toy.py]\n    params: [seed, data]\n"
+        "    metrics: [metrics.json: {cache: false}]\n"
+    )
+    (root / ".gitignore").write_text("/mlflow.db\n/mlartifacts/\n/results/sweeps/\n")
+    _run(["git", "add", "-A"], root)
+    _run(["git", "commit", "-qm", "tiny project"], root)
+    return root
+
+
+@pytest.fixture(scope="module", autouse=True)
+def harness(tmp_path_factory: pytest.TempPathFactory):
+    """One Prefect test server for the module (starting one takes seconds)."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("PREFECT_HOME", str(tmp_path_factory.mktemp("prefect_home")))
+    mp.setenv("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+    mp.setenv("DO_NOT_TRACK", "true")
+    mp.delenv("MLFLOW_TRACKING_URI", raising=False)
+    mp.delenv("PREFECT_API_URL", raising=False)
+    # the toy stage imports pipeline.tracking from this checkout
+    mp.setenv(
+        "PYTHONPATH", os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))
+    )
+    from prefect.testing.utilities import prefect_test_harness
+
+    with prefect_test_harness(server_startup_timeout=120):
+        yield
+    mp.undo()
+
+
+def _mlflow_runs(project: Path, sweep_id: str):
+    import mlflow
+
+    from pipeline.flows import project_tracking_uri
+
+    mlflow.set_tracking_uri(project_tracking_uri(project))
+    return mlflow.search_runs(
+        experiment_names=["corract"], filter_string=f"tags.`corract.sweep_id` = '{sweep_id}'"
+    )
+
+
+def _scores(result: dict) -> dict[str, float]:
+    return {p["exp_name"]: p["metrics"]["metrics.json"]["score"] for p in result["points"]}
+
+
+@pytest.fixture(scope="module")
+def local(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    from pipeline.flows import run_sweep
+
+    project = make_project(tmp_path_factory.mktemp("local") / "project")
+    return project, run_sweep(SMOKE, project, RunnerSpec("threads", workers=2))
+
+
+def test_smoke_grid_runs_end_to_end(local: tuple[Path, dict]) -> None:
+    from pipeline.flows import exp_ref, manifest_path, sweep_runs
+
+    project, result = local
+    s = load_grid(SMOKE, project)
+    assert result["sweep_id"] == s.sweep_id
+    assert [p["status"] for p in result["points"]] == ["ran", "ran"]
+    for p in s.points:
+        assert exp_ref(project, p.exp_name) is not None  # a DVC experiment per point
+    # metrics as the stage computed them from each point's params (smoke profile, seeds 0, 1)
+    for p in s.points:
+        params = dvc_params(project, p.set_args(s.profile)[1::2])
+        assert params["profile"] == "smoke" and params["seed"] == p.overrides["seed"]
+        expected = (
+            params["seed"] * 10 + params["data"]["pair_gap"] + params["data"]["chunk_size"] / 100
+        )
+        assert _scores(result)[p.exp_name] == pytest.approx(expected)
+    assert manifest_path(project, s.sweep_id).is_file()
+    # MLflow: the stage's runs carry the sweep's tags (from the environment); one sweep-point run
+    # per point with the overrides as params
+    runs = _mlflow_runs(project, s.sweep_id)
+    toy = runs[runs["tags.kind"] == "toy"]
+    assert sorted(toy["tags.corract.sweep.seed"]) == ["0", "1"]
+    assert set(toy["tags.corract.sweep_point"]) == {p.key for p in s.points}
+    points = runs[runs["tags.kind"] == "sweep-point"]
+    assert sorted(points["params.seed"]) == ["0", "1"]
+    assert sorted(points["metrics.metrics/score"]) == sorted(_scores(result).values())
+    # the summary across the two seeds
+    out = sweep_summary(sweep_runs(project, s.sweep_id))
+    score = out[out.metric == "score"].iloc[0]
+    assert (score.policy, score.scenario, score.n) == ("toy", "flat", 2)
+    assert score["mean"] == pytest.approx(sum(_scores(result).values()) / 2)
+    from_mlflow = sweep_summary(sweep_runs(project, s.sweep_id, source="mlflow"))
+    assert from_mlflow[from_mlflow.metric == "score"].iloc[0]["mean"] == pytest.approx(
+        score["mean"]
+    )
+
+
+def test_rerun_skips_points_already_run(local: tuple[Path, dict]) -> None:
+    from pipeline.flows import run_sweep
+
+    project, first = local
+    again = run_sweep(SMOKE, project)
+    assert [p["status"] for p in again["points"]] == ["skipped", "skipped"]
+    assert _scores(again) == _scores(first)
+    runs = _mlflow_runs(project, first["sweep_id"])
+    assert (runs["tags.kind"] == "toy").sum() == 2  # no stage ran again
+    assert (runs["tags.kind"] == "sweep-point").sum() == 2  # no second sweep-point run
+
+
+def test_cli_lists_and_summarises(local: tuple[Path, dict], monkeypatch: pytest.MonkeyPatch):
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    project, result = local
+    monkeypatch.chdir(project)
+    listing = CliRunner().invoke(app, ["sweep", str(SMOKE), "--dry-run"])
+    assert listing.exit_code == 0, listing.output
+    assert f"sweep {result['sweep_id']}" in listing.output
+    assert listing.output.count(" done ") == 2
+    table = CliRunner().invoke(app, ["sweep", "summary", result["sweep_id"], "--metric", "score"])
+    assert table.exit_code == 0, table.output
+    assert "toy" in table.output and "flat" in table.output and "ci95_low" in table.output
+
+
+def test_bad_grid_fails_before_anything_runs(tmp_path: Path, local: tuple[Path, dict]) -> None:
+    from pipeline.flows import run_sweep
+
+    project, _ = local
+    before = subprocess.run(
+        ["git", "for-each-ref", "refs/exps"], cwd=project, capture_output=True, text=True
+    ).stdout
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nprofile: smoke\ngrid:\n  seed: [0, 1]\n  data.pair_gap: [1, 'x']\n")
+    with pytest.raises(ConfigError, match=r"grid.data.pair_gap\[1\]: expected an integer"):
+        run_sweep(bad, project)
+    after = subprocess.run(
+        ["git", "for-each-ref", "refs/exps"], cwd=project, capture_output=True, text=True
+    ).stdout
+    assert after == before
+    assert not list((project / "results" / "sweeps").glob("bad-*"))
+
+
+def test_dask_local_cluster_gives_the_local_metrics(
+    tmp_path: Path, local: tuple[Path, dict]
+) -> None:
+    pytest.importorskip("prefect_dask")
+    from distributed import LocalCluster
+
+    from pipeline.flows import run_sweep
+
+    project = make_project(tmp_path / "project")
+    with LocalCluster(
+        n_workers=1,
+        threads_per_worker=2,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        result = run_sweep(SMOKE, project, RunnerSpec("dask", address=cluster.scheduler_address))
+    assert [p["status"] for p in result["points"]] == ["ran", "ran"]
+    assert all(not p["worker"].endswith(f":{os.getpid()}") for p in result["points"])  # remote
+    assert _scores(result) == _scores(local[1])
+
+
+def test_evaluation_episodes_fan_out_as_tasks(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Shards of one cell each, run as tasks, give what one evaluate() call gives."""
+    import dataclasses
+
+    from corract import evaluate as ev
+    from pipeline.flows import episode_shards, evaluate_with_prefect
+
+    def fake(spec, workers=1, progress=None):
+        return [
+            {"index": i, "row": {"cell": c, "seed": s}, "trace": i < spec.keep_traces,
+             "frames": i < spec.record}
+            for i, c, s in spec.episodes()
+        ]  # fmt: skip
+
+    spec = ev.EvalSpec("expert", None, "grid", (0, 1), (10, 11, 12), None, 1, 0.0,
+                       keep_traces=4, record=1)  # fmt: skip
+    shards = episode_shards(spec, 2)
+    assert [(o, s.cells, s.seeds) for o, s in shards] == [
+        (0, (0,), (10, 11)), (2, (0,), (12,)), (3, (1,), (10, 11)), (5, (1,), (12,)),
+    ]  # fmt: skip
+    monkeypatch.setattr(ev, "evaluate", fake)
+    got = evaluate_with_prefect(spec, RunnerSpec("threads", workers=1), shard_size=2)
+    assert got == fake(spec)
+    with pytest.raises(ConfigError, match="process isolation"):
+        evaluate_with_prefect(dataclasses.replace(spec), RunnerSpec("threads", workers=2))
+
+
+def test_flows_never_import_torch_or_lightning() -> None:
+    code = (
+        "import sys, pipeline.flows, pipeline.commands.sweep; "
+        "sys.exit(sorted({'torch', 'lightning'} & set(sys.modules)) or 0)"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)

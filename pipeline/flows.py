@@ -169,6 +169,8 @@ def run_point(
     cmd = [*(dvc or dvc_command()), "exp", "run", "--temp", "-n", point.exp_name]
     cmd += [*point.set_args(profile), *targets]
     env = {**os.environ, SWEEP_ID_ENV: sweep_id, SWEEP_POINT_ENV: point.env_json(sweep_id)}
+    # the stages call `corract ...` and `python ...`: this environment's first on PATH
+    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
     if tracking:
         env["MLFLOW_TRACKING_URI"] = tracking
     log = Path(log_dir or Path(project) / MANIFEST_DIR / sweep_id) / f"{point.exp_name}.log"

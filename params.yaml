@@ -131,6 +131,7 @@ train:
   accelerator: cpu
   devices: 1
   strategy: auto
+  num_nodes: 1
   precision: bf16-mixed
   deterministic: true
   limit_val_batches: 1.0

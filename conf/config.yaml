@@ -124,6 +124,7 @@ train:
   accelerator: cpu
   devices: 1
   strategy: auto
+  num_nodes: 1
   precision: 32-true
   deterministic: true
   limit_val_batches: 1.0

@@ -147,6 +147,7 @@ class TrainConfig:
     accelerator: str = "cpu"
     devices: int = 1
     strategy: str = "auto"  # "ddp" on a multi-GPU node; launch with torchrun/srun
+    num_nodes: int = 1  # machines of a DDP run (torchrun --nnodes / srun -N)
     precision: str = "32-true"
     limit_val_batches: float = 1.0
     log_every_n_steps: int = 10
@@ -175,6 +176,8 @@ class TrainConfig:
             raise ValueError("max_steps must be -1 (no limit) or positive")
         if self.devices < 1:
             raise ValueError("devices must be at least 1")
+        if self.num_nodes < 1:
+            raise ValueError("num_nodes must be at least 1")
         if self.checkpoint_every_n_steps < 0:
             raise ValueError("checkpoint_every_n_steps must be non-negative (0: epoch ends only)")
         if self.eval_every_epochs < 0 or self.eval_episodes < 1:

@@ -249,6 +249,7 @@ def make_trainer(
         max_steps=cfg.max_steps,
         accelerator=cfg.accelerator,
         devices=cfg.devices,
+        num_nodes=cfg.num_nodes,
         strategy=cfg.strategy,
         precision=cfg.precision,
         gradient_clip_val=grad_clip if grad_clip > 0 else None,

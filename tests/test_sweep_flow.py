@@ -178,6 +178,10 @@ def test_cli_lists_and_summarises(local: tuple[Path, dict], monkeypatch: pytest.
     table = CliRunner().invoke(app, ["sweep", "summary", result["sweep_id"], "--metric", "score"])
     assert table.exit_code == 0, table.output
     assert "toy" in table.output and "flat" in table.output and "ci95_low" in table.output
+    # `corract compare --sweep ID` gives the same spread across seeds
+    compared = CliRunner().invoke(app, ["compare", "--sweep", result["sweep_id"]])
+    assert compared.exit_code == 0, compared.output
+    assert "toy" in compared.output and "ci95_low" in compared.output
 
 
 def test_bad_grid_fails_before_anything_runs(tmp_path: Path, local: tuple[Path, dict]) -> None:

@@ -72,7 +72,10 @@ def register(app: typer.Typer) -> None:
         all_runs: bool = typer.Option(False, "--all-runs", help="every run, not the newest"),
         tracking_uri: str = typer.Option(None, help="MLflow URI (default: the project's)"),
         csv: Path = typer.Option(None, help="also write the table as CSV"),
-        params_file: Path = typer.Option(None, "--params", help="params file"),
+        sweep: str = typer.Option(
+            None, help="a sweep's id: mean, std and 95% interval across its seeds instead"
+        ),
+        params_file: Path = params_option(),
     ) -> None:
         """Compare MLflow runs side by side: one row per group (default: policy x scenario)."""
         from corract.report.compare import compare_runs, format_table
@@ -82,8 +85,14 @@ def register(app: typer.Typer) -> None:
             from corract.config import load_params
 
             tracking_uri = tracking.tracking_uri(load_params(params_file))
-        keys = None if by is None else [k.strip() for k in by.split(",") if k.strip()]
-        table = compare_runs(tracking_uri, experiment, metric or None, keys, kind, not all_runs)
+        if sweep is not None:  # the same table as `corract sweep summary ID`
+            from corract.sweep import sweep_summary
+            from pipeline.flows import sweep_runs
+
+            table = sweep_summary(sweep_runs(".", sweep))
+        else:
+            keys = None if by is None else [k.strip() for k in by.split(",") if k.strip()]
+            table = compare_runs(tracking_uri, experiment, metric or None, keys, kind, not all_runs)
         typer.echo(format_table(table))
         if csv is not None:
             from corract.data.atomic import atomic_file

@@ -289,6 +289,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/commands/__init__.py
       - pipeline/commands/report.py
+      - pipeline/flows.py
       - pipeline/tracking.py
     params:
       - profile

@@ -104,12 +104,12 @@ def main() -> None:
     import sys
 
     from corract.schema import ConfigError
+    from pipeline.commands import print_error
 
     try:
         app()
-    except (ConfigError, FileNotFoundError, KeyError, ValueError) as err:
-        msg = err.args[0] if isinstance(err, KeyError) and err.args else err
-        typer.secho(f"error: {msg}", fg="red", err=True)
+    except (ConfigError, FileNotFoundError, ValueError) as err:
+        print_error(err)
         sys.exit(2)
 
 

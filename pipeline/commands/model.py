@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from pipeline.commands import params_option, profile_option
+from pipeline.commands import fail, params_option, profile_option
 
 app = typer.Typer(help="model commands", no_args_is_help=True)
 
@@ -32,7 +32,7 @@ def summary(
 
     params = params_from_cli(params_file, profile)
     if policy not in registered_policies():
-        raise KeyError(f"--policy: unknown policy {policy!r}; registered: {registered_policies()}")
+        fail(f"--policy: unknown policy {policy!r}; registered: {registered_policies()}")
     out = summarize_profile(params, policy, seed)
     if as_json:
         print(json.dumps(out, indent=2))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import typer
 
-from pipeline.commands import params_option, profile_option
+from pipeline.commands import fail, params_option, profile_option
 
 app = typer.Typer(help="sim commands", no_args_is_help=True)
 
@@ -23,16 +23,13 @@ def _check_choices(policy: str, scenario: str) -> None:
     import sim
 
     if policy not in ROLLOUT_POLICIES:
-        raise typer.BadParameter(
-            f"unknown policy {policy!r}; `sim rollout` runs {list(ROLLOUT_POLICIES)} "
-            "(learned policies are evaluated by a later command)",
-            param_hint="--policy",
+        fail(
+            f"--policy: unknown policy {policy!r}; `sim rollout` runs {list(ROLLOUT_POLICIES)} "
+            "(learned policies: `corract eval`)"
         )
     known = sim.registered_scenarios()
     if scenario not in known:
-        raise typer.BadParameter(
-            f"unknown scenario {scenario!r}; registered: {sorted(known)}", param_hint="--scenario"
-        )
+        fail(f"--scenario: unknown scenario {scenario!r}; registered: {sorted(known)}")
 
 
 @contextlib.contextmanager
@@ -95,7 +92,7 @@ def rollout(
 
     _check_choices(policy, scenario)
     if video is not None and video.suffix.lower() != ".mp4":
-        raise typer.BadParameter(f"{video}: expected a path ending in .mp4", param_hint="--video")
+        fail(f"--video: {video}: expected a path ending in .mp4")
     params = params_from_cli(params_file, profile)
     cell_arg = {} if cell is None else {"cell": cell}
     cfg = params.sim

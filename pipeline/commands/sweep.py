@@ -16,6 +16,8 @@ from pathlib import Path
 import typer
 from typer.core import TyperGroup
 
+from pipeline.commands import fail
+
 
 class _RunByDefault(TyperGroup):
     """`corract sweep GRID ...` means `corract sweep run GRID ...`."""
@@ -80,8 +82,7 @@ def run(
     try:
         result = flows.run_sweep(s.source, ".", spec)
     except RuntimeError as err:
-        typer.secho(f"error: {err}", fg="red", err=True)
-        raise typer.Exit(1) from None
+        fail(err)
     ran = sum(p["status"] == "ran" for p in result["points"])
     typer.echo(
         f"sweep {result['sweep_id']}: {ran} ran, {len(result['points']) - ran} skipped -> "

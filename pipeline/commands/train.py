@@ -18,14 +18,9 @@ from pathlib import Path
 
 import typer
 
-from pipeline.commands import params_option, profile_option
+from pipeline.commands import fail, params_option, profile_option
 
 app = typer.Typer(help="train commands", no_args_is_help=True)
-
-
-def _fail(message: str) -> None:
-    typer.secho(f"error: {message}", fg="red", err=True)
-    raise typer.Exit(2)
 
 
 @app.command("run")
@@ -50,14 +45,14 @@ def run(
     try:
         params = params_from_cli(params_file, profile)
     except ConfigError as err:
-        _fail(str(err))
+        fail(str(err))
     known = registered_policies()
     if policy not in known:
-        _fail(f"--policy: unknown policy {policy!r}; registered: {', '.join(known)}")
+        fail(f"--policy: unknown policy {policy!r}; registered: {', '.join(known)}")
     pairs = pairs if pairs is not None else Path(params.paths.pairs)
     out = out if out is not None else Path(params.paths.models_dir) / f"{policy}.ckpt"
     if not pairs.exists():
-        _fail(f"{pairs}: frame-pair cache not found; build it with `corract data pairs`")
+        fail(f"{pairs}: frame-pair cache not found; build it with `corract data pairs`")
 
     from corract.train import fit
     from pipeline import tracking

@@ -62,14 +62,16 @@ def run(
     if track:
         logger = tracking.make_logger(params, policy)
         logger.log_hyperparams(tracking.flat_params(params, policy, pairs=str(pairs), out=str(out)))
-        tracking.log_pairs_input(logger.experiment, logger.run_id, pairs)
-        logger.experiment.set_tag(
-            logger.run_id, "corract.load", tracking.LOAD_POLICY.format(name=out.name)
-        )
         extra["mlflow_run_id"] = logger.run_id
-        monitor = tracking.system_metrics(logger.run_id, tracking.tracking_uri(params))
-        monitor.start()
+    monitor = None
     try:
+        if logger is not None:
+            logger.experiment.set_tag(
+                logger.run_id, "corract.load", tracking.LOAD_POLICY.format(name=out.name)
+            )
+            tracking.log_pairs_input(logger.experiment, logger.run_id, pairs)
+            monitor = tracking.system_metrics(logger.run_id, tracking.tracking_uri(params))
+            monitor.start()
         result = fit(
             params,
             policy,
@@ -86,7 +88,7 @@ def run(
             logger.finalize("failed")
         raise
     finally:
-        if logger is not None:
+        if monitor is not None:
             monitor.finish()
     if result.checkpoint is None:  # a non-zero DDP rank: rank zero writes and logs
         return

@@ -71,9 +71,35 @@ def make_project(root: Path) -> Path:
     return root
 
 
+def _reattach_stream_handlers() -> None:
+    """Point every logging StreamHandler at the real stderr.
+
+    A handler created while pytest captured output (Prefect configures its loggers when first
+    imported, which any earlier test importing `pipeline.cli` does) keeps that capture's stream,
+    which pytest closes after the test: Prefect's flow logs would then fail with "I/O operation on
+    closed file" (and recurse) in this module when the whole suite runs.
+    """
+    import logging
+
+    loggers = [logging.getLogger(), *logging.root.manager.loggerDict.values()]
+    for logger in loggers:
+        for h in getattr(logger, "handlers", []):
+            ours = type(h).__module__.startswith("_pytest")  # pytest's own capture handlers
+            plain = isinstance(h, logging.StreamHandler) and not isinstance(h, logging.FileHandler)
+            if plain and not ours and h.stream not in (sys.__stderr__, sys.__stdout__):
+                h.setStream(sys.__stderr__)
+
+
+@pytest.fixture(autouse=True)
+def _real_streams():
+    _reattach_stream_handlers()
+    yield
+
+
 @pytest.fixture(scope="module", autouse=True)
 def harness(tmp_path_factory: pytest.TempPathFactory):
     """One Prefect test server for the module (starting one takes seconds)."""
+    _reattach_stream_handlers()
     mp = pytest.MonkeyPatch()
     mp.setenv("PREFECT_HOME", str(tmp_path_factory.mktemp("prefect_home")))
     mp.setenv("PREFECT_SERVER_ANALYTICS_ENABLED", "false")

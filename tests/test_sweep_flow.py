@@ -87,7 +87,8 @@ def _reattach_stream_handlers() -> None:
             ours = type(h).__module__.startswith("_pytest")  # pytest's own capture handlers
             plain = isinstance(h, logging.StreamHandler) and not isinstance(h, logging.FileHandler)
             if plain and not ours and h.stream not in (sys.__stderr__, sys.__stdout__):
-                h.setStream(sys.__stderr__)
+                with h.lock:  # not setStream: it flushes the old, possibly closed, stream
+                    h.stream = sys.__stderr__
 
 
 @pytest.fixture(autouse=True)

@@ -100,8 +100,12 @@ def _real_streams():
 @pytest.fixture(scope="module", autouse=True)
 def harness(tmp_path_factory: pytest.TempPathFactory):
     """One Prefect test server for the module (starting one takes seconds)."""
+    import logging
+
     _reattach_stream_handlers()
     mp = pytest.MonkeyPatch()
+    # a log line that still meets a closed capture stream is dropped, not raised into the flow
+    mp.setattr(logging, "raiseExceptions", False)
     mp.setenv("PREFECT_HOME", str(tmp_path_factory.mktemp("prefect_home")))
     mp.setenv("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
     mp.setenv("DO_NOT_TRACK", "true")
@@ -114,6 +118,7 @@ def harness(tmp_path_factory: pytest.TempPathFactory):
     from prefect.testing.utilities import prefect_test_harness
 
     with prefect_test_harness(server_startup_timeout=120):
+        _reattach_stream_handlers()  # the harness configures Prefect's logging again
         yield
     mp.undo()
 
@@ -138,6 +143,7 @@ def local(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     from pipeline.flows import run_sweep
 
     project = make_project(tmp_path_factory.mktemp("local") / "project")
+    _reattach_stream_handlers()  # module fixtures run before the function-scoped one
     return project, run_sweep(SMOKE, project, RunnerSpec("threads", workers=2))
 
 

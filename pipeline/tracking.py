@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import fcntl
+import functools
 import os
 import subprocess
 from pathlib import Path
@@ -89,7 +90,13 @@ def run_name(kind: str, policy: str, profile: str, seed: int) -> str:
 
 def git_commit() -> str | None:
     """HEAD of the git repository holding the working directory, with `-dirty` if tracked files
-    changed; None outside git."""
+    changed; None outside git. Asked once per working directory and process (a run's params,
+    tags and summary all carry it)."""
+    return _git_commit(os.getcwd())
+
+
+@functools.lru_cache(maxsize=8)
+def _git_commit(cwd: str) -> str | None:
     try:
         head = subprocess.run(
             ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True

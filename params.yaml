@@ -7,8 +7,8 @@ seed: 0
 sim:
   physics_hz: 240
   control_hz: 10
-  image_height: 96
-  image_width: 128
+  image_height: 48
+  image_width: 64
   episode_seconds: 30.0
   masd_limits:
     j1: 0.178
@@ -42,8 +42,8 @@ data:
   episodes: 50
   workers: 2
   keep_failed: false
-  image_height: 96
-  image_width: 128
+  image_height: 48
+  image_width: 64
   correlation_camera: global_front
   cameras: null
   pair_gap: 1
@@ -64,7 +64,7 @@ policy:
     latent_dim: 32
     kl_weight: 10.0
     dropout: 0.1
-    backbone_layers: 4
+    backbone_layers: 3
     backbone_weights: null
     backbone_norm: batch
     shared_backbone: true
@@ -80,7 +80,7 @@ policy:
     latent_dim: 32
     kl_weight: 10.0
     dropout: 0.1
-    backbone_layers: 4
+    backbone_layers: 3
     backbone_weights: null
     backbone_norm: batch
     shared_backbone: true
@@ -104,7 +104,7 @@ policy:
     diffusion_step_embed_dim: 128
     pooling: spatial_softmax
     n_keypoints: 32
-    backbone_layers: 4
+    backbone_layers: 3
     backbone_norm: group
     backbone_weights: null
     crop_ratio: 0.9
@@ -125,21 +125,21 @@ policy:
     ema_max_decay: 0.9999
     ema_update_after_step: 0
 train:
-  epochs: 5
+  epochs: 8
   max_steps: -1
-  batch_size: 16
+  batch_size: 32
   accelerator: cpu
   devices: 1
   strategy: auto
   num_nodes: 1
-  precision: bf16-mixed
+  precision: auto
   deterministic: true
   limit_val_batches: 1.0
   log_every_n_steps: 10
   sanity_val_steps: 2
   checkpoint_every_n_steps: 200
   resume: true
-  eval_every_epochs: 1
+  eval_every_epochs: 2
   eval_episodes: 4
   eval_scenario: standard
   recipe:
@@ -152,8 +152,8 @@ train:
       - 0.999
       eps: 1.0e-08
       weight_decay: 0.0001
-      scheduler: constant
-      warmup_steps: 0
+      scheduler: cosine
+      warmup_steps: 100
       grad_clip: 10.0
     corract:
       optimizer: adamw
@@ -164,8 +164,8 @@ train:
       - 0.999
       eps: 1.0e-08
       weight_decay: 0.0001
-      scheduler: constant
-      warmup_steps: 0
+      scheduler: cosine
+      warmup_steps: 100
       grad_clip: 10.0
     dp:
       optimizer: adamw

@@ -30,7 +30,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from corract.config import Params, params_from_cli
+from corract.config import Params, cpu_has_bf16, params_from_cli
 from corract.data.atomic import write_json
 from corract.train import (
     PolicyModule,
@@ -167,7 +167,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "profile": params.profile,
         "cache": source,
         "device": str(params.train.accelerator),
-        "precision": str(params.train.precision),
+        "precision": params.train.resolved_precision(),
+        "cpu_bf16": cpu_has_bf16(),
         "loader_workers": params.data.loader_workers,
         "torch_threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),

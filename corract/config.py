@@ -135,6 +135,15 @@ class RecipeConfig:
         return self.lr if self.lr_backbone is None else self.lr_backbone
 
 
+def cpu_has_bf16() -> bool:
+    """Whether this CPU computes bf16 in hardware (AMX or AVX512_BF16; Linux /proc/cpuinfo)."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text().split()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Lightning trainer settings shared by every policy, and each policy's recipe."""
@@ -148,6 +157,8 @@ class TrainConfig:
     devices: int = 1
     strategy: str = "auto"  # "ddp" on a multi-GPU node; launch with torchrun/srun
     num_nodes: int = 1  # machines of a DDP run (torchrun --nnodes / srun -N)
+    # Lightning's precision ("32-true", "bf16-mixed", ...) or "auto": bf16-mixed on a GPU with
+    # bf16 or a CPU with bf16 hardware (AMX / AVX512_BF16), else 32-true (see resolved_precision)
     precision: str = "32-true"
     limit_val_batches: float = 1.0
     log_every_n_steps: int = 10
@@ -166,6 +177,22 @@ class TrainConfig:
     eval_every_epochs: int = 0
     eval_episodes: int = 3
     eval_scenario: str = "standard"
+
+    def resolved_precision(self) -> str:
+        """`precision`, with "auto" decided by this machine's hardware.
+
+        Why: emulated bf16 is slower than fp32 (a 2-core Xeon without bf16 instructions trained
+        act at 3.6 samples/s in bf16-mixed, 8.7 in fp32), while AMX makes it 1.6x faster.
+        """
+        if self.precision != "auto":
+            return self.precision
+        import torch
+
+        if self.accelerator in ("gpu", "cuda") or (
+            self.accelerator == "auto" and torch.cuda.is_available()
+        ):
+            return "bf16-mixed" if torch.cuda.is_bf16_supported() else "32-true"
+        return "bf16-mixed" if cpu_has_bf16() else "32-true"
 
     def __post_init__(self) -> None:
         if self.epochs < 1:

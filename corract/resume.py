@@ -42,7 +42,7 @@ def resume_key(
         "recipe": dataclasses.asdict(recipe),
         "seed": params.seed,
         "batch_size": params.train.batch_size,
-        "precision": params.train.precision,
+        "precision": params.train.resolved_precision(),
         "val_fraction": params.data.val_fraction,
         "features": dict(features),
         "stats": {k: [float(x) for x in v] for k, v in sorted(stats.items())},

@@ -251,7 +251,7 @@ def make_trainer(
         devices=cfg.devices,
         num_nodes=cfg.num_nodes,
         strategy=cfg.strategy,
-        precision=cfg.precision,
+        precision=cfg.resolved_precision(),
         gradient_clip_val=grad_clip if grad_clip > 0 else None,
         limit_val_batches=cfg.limit_val_batches,
         log_every_n_steps=cfg.log_every_n_steps,

@@ -89,8 +89,8 @@ def test_dvc_composes_exactly_what_corract_writes(tmp_path: Path) -> None:
 
 
 def test_a_set_key_wins_over_the_profile() -> None:
-    """`dvc exp run -S train.epochs=2` under cpu (which sets 5 epochs) trains 2 epochs."""
-    assert compose_params("cpu").train.epochs == 5
+    """`dvc exp run -S train.epochs=2` under cpu (which sets 8 epochs) trains 2 epochs."""
+    assert compose_params("cpu").train.epochs == 8
     assert compose_params(None, ["train.epochs=2"]).train.epochs == 2
     p = compose_params(None, ["profile=smoke", "train.epochs=2"])
     assert (p.profile, p.train.epochs, p.sim.image_height) == ("smoke", 2, 48)
@@ -297,3 +297,15 @@ def test_recipe_errors_name_the_key(raw: dict) -> None:
     bad["train"]["lr"] = 1e-4  # moved into the recipes
     with pytest.raises(ConfigError, match=r"train: unknown key\(s\) \['lr'\]"):
         resolve(bad)
+
+
+@pytest.mark.parametrize(("bf16", "expected"), [(True, "bf16-mixed"), (False, "32-true")])
+def test_auto_precision_follows_the_cpu(monkeypatch, bf16: bool, expected: str) -> None:
+    """precision auto: bf16-mixed only where the CPU has bf16 hardware (emulated bf16 is slower
+    than fp32); an explicit precision is kept as written."""
+    import corract.config as config
+
+    monkeypatch.setattr(config, "cpu_has_bf16", lambda: bf16)
+    assert compose_params(None, ["train.precision=auto"]).train.resolved_precision() == expected
+    explicit = compose_params(None, ["train.precision=bf16-mixed"]).train
+    assert explicit.resolved_precision() == "bf16-mixed"

@@ -228,18 +228,18 @@ def test_bad_input_is_a_clear_error_and_writes_nothing(
 
 
 def test_a_policy_of_another_image_size_is_refused(tmp_path):
-    cpu = compose_params("cpu")
+    paper = compose_params("paper")  # 480x640 images; the smoke bench renders 48x64
     torch.manual_seed(0)
     policy = make_policy(
-        "act", compose_params("smoke").policy_config("act"), features_from_params(cpu, 7), None
+        "act", compose_params("smoke").policy_config("act"), features_from_params(paper, 7), None
     )
-    path = save_policy(policy, tmp_path / "act96.ckpt")
+    path = save_policy(policy, tmp_path / "act480.ckpt")
     out = tmp_path / "out"
     res = _eval(
         ["--policy", "act", "--checkpoint", str(path), "--latency-ms", "0", "--out", str(out)]
     )
     assert res.exit_code != 0
-    assert "trained on 96x128 images but the bench renders 48x64" in str(res.exception)
+    assert "trained on 480x640 images but the bench renders 48x64" in str(res.exception)
     assert not out.exists()
 
 

@@ -3,44 +3,52 @@
 # Overrides conf/config.yaml key by key (a mapping merges, any other value replaces).
 profile: cpu
 
-# 5 epochs (2,195 optimizer steps at batch 16) in bf16-mixed: on this machine's AMX/AVX-512 bf16
-# a training step is 1.6x faster than fp32 (bench/train_throughput.py --precision, idle machine,
-# samples/s: act 19.6 -> 31.0, corract 13.8 -> 21.7; dp 19.0 in bf16); the loss falls no worse
-# (corract val_loss after 3 epochs: 0.079 in bf16, 0.088 in the previous fp32 3-epoch run). A checkpoint every 200 steps (a few
-# minutes of training here): a killed run loses at most that. Closed-loop success
-# (eval/success) every epoch over 4 episodes (about a minute per policy and epoch).
+# 48x64 images, rendered at that size (demonstrations and evaluation see the same pixels; the
+# bench renders faster too). At 96x128 a 2-core machine trains too few samples for a competent
+# policy within the study's budget: corract after 5 epochs (35k samples) was 0/50 on `standard`.
+# Measured on a 2-core Xeon without bf16 hardware (bench/train_throughput.py, fp32, corract,
+# samples/s): 96x128 full ResNet-18 6.5; 48x64 ResNet-18 to layer3 13.2 at batch 16, 18.8 at
+# batch 32, 19.8 at 64. The fin and the target stay legible at 48x64 (the hand-eye view fills
+# with the fin on approach).
+sim:
+  image_height: 48
+  image_width: 64
+data:
+  image_height: 48
+  image_width: 64
 train:
-  epochs: 5
-  precision: bf16-mixed
+  epochs: 8
+  batch_size: 32  # 1.4x the samples/s of 16 (per-step overhead of the small transformer)
+  # bf16-mixed where the CPU has bf16 hardware (AMX / AVX512_BF16: 1.6x faster than fp32 on such
+  # a machine), else 32-true (bf16 is emulated without it: act 3.6 vs 8.7 samples/s here).
+  precision: auto
   checkpoint_every_n_steps: 200
-  eval_every_epochs: 1
+  eval_every_epochs: 2
   eval_episodes: 4
-  # Departures from the reference recipes (5 epochs are 2,195 optimizer steps here,
-  # models/<policy>.json; the reference recipes are tuned for runs of thousands of epochs):
-  # - act, corract: lr 1e-4, not 1e-5: a short run from scratch; 1e-4 is what the measured
-  #   cpu runs used. lr_backbone = lr: the backbone trains from scratch (ACT's 1e-5
-  #   fine-tunes ImageNet weights); not measured otherwise.
+  # Departures from the reference recipes (tuned for runs of thousands of epochs; 8 epochs here
+  # are about 1,750 optimizer steps at batch 32, models/<policy>.json):
+  # - act, corract: lr 1e-4, not 1e-5, on all weights: the backbone trains from scratch (ACT's
+  #   1e-5 fine-tunes ImageNet weights); cosine to 0 after 100 warm-up steps: a fixed short
+  #   budget, annealed (ACT's constant rate suits its runs of thousands of epochs).
   # - act, corract: grad_clip 10 (LeRobot's norm; ACT's code does not clip): a guard for the
-  #   10x rate, as in the measured cpu runs.
-  # - dp: warmup_steps 100, not 500: 500 would be 23% of the run (a negligible start of
-  #   diffusion_policy's runs); 100 is 5%. Not measured against 500.
+  #   10x rate.
+  # - dp: warmup_steps 100, not 500: 500 would be a quarter of the run.
   recipe:
-    act: &act_cpu_recipe {lr: 1.0e-4, lr_backbone: 1.0e-4, grad_clip: 10.0}
+    act: &act_cpu_recipe
+      {lr: 1.0e-4, lr_backbone: 1.0e-4, grad_clip: 10.0, scheduler: cosine, warmup_steps: 100}
     corract: *act_cpu_recipe
     dp: {warmup_steps: 100}
 policy:
-  # 96x128 images; the full ResNet-18 (32x down, as the paper): 3x4x512 features per camera,
-  # 36 visual tokens, 24 cost tokens (cost CNN 3x4 -> 2x3). At batch 1 on 2 cores the time
-  # goes to streaming weights, so this profile is sized for the 100 ms control period
-  # (bench/latency.py --profile cpu): one ResNet-18 shared by the three cameras (as ACT's
-  # code), d_model 128. The layer counts stay the paper's (4 / 7 / 4, 3 spatial blocks).
+  # ResNet-18 to layer3 (16x down, 256 channels): 3x4 features per camera at 48x64 (as the full
+  # ResNet-18 gives at 96x128), 36 visual tokens, 24 cost tokens. One ResNet shared by the three
+  # cameras (as ACT's code), d_model 128; the layer counts stay the paper's (4 / 7 / 4, 3 spatial
+  # blocks).
   act: &act_cpu
-    {d_model: 128, dim_feedforward: 512, n_heads: 4, backbone_layers: 4, shared_backbone: true}
+    {d_model: 128, dim_feedforward: 512, n_heads: 4, backbone_layers: 3, shared_backbone: true}
   corract: {<<: *act_cpu}
   # DP samples with DDIM in 10 steps (diffusion_policy's fast variant; DDPM 100 stays
   # available: scheduler ddpm, num_inference_steps 100; the trained network is the same).
-  # One chunk at batch 1, 1 thread, this 2-core machine busy with a training job: DDPM 100
-  # 1.4 s (14 control periods at 10 Hz, more than the 8 actions a chunk runs: every chunk
-  # would arrive stale), DDIM 10 0.21 s (3 periods, 5 of its 8 actions still ahead).
-  dp: {down_dims: [128, 256, 512], n_keypoints: 32, backbone_layers: 4, scheduler: ddim,
+  # DDPM 100 took 1.4 s a chunk at 96x128 (14 control periods: every chunk would arrive stale),
+  # DDIM 10 0.21 s.
+  dp: {down_dims: [128, 256, 512], n_keypoints: 32, backbone_layers: 3, scheduler: ddim,
        num_inference_steps: 10}

@@ -22,7 +22,7 @@ from corract.config import (
     resolve,
     write_params,
 )
-from corract.schema import ConfigError
+from corract.schema import ConfigError, build
 
 PROFILES = available_profiles()
 
@@ -297,3 +297,66 @@ def test_recipe_errors_name_the_key(raw: dict) -> None:
     bad["train"]["lr"] = 1e-4  # moved into the recipes
     with pytest.raises(ConfigError, match=r"train: unknown key\(s\) \['lr'\]"):
         resolve(bad)
+
+
+def test_yaml_scalars_are_exact_and_lists_fill_tuples(raw: dict) -> None:
+    """No string-to-number or number-to-bool coercion; an int is a float; a list is a tuple."""
+    bad = copy.deepcopy(raw)
+    bad["train"]["epochs"] = "5"
+    with pytest.raises(ConfigError, match=r"^p.yaml: train.epochs: expected an integer, got '5'$"):
+        resolve(bad, source="p.yaml")
+    bad = copy.deepcopy(raw)
+    bad["data"]["std_min"] = True
+    with pytest.raises(ConfigError, match=r"data.std_min: expected a number, got True"):
+        resolve(bad)
+    bad = copy.deepcopy(raw)
+    bad["data"]["keep_failed"] = 1
+    with pytest.raises(ConfigError, match=r"data.keep_failed: expected true or false, got 1"):
+        resolve(bad)
+    good = copy.deepcopy(raw)
+    good["data"]["std_min"] = 1
+    good["sim"]["target_speed_range"] = [0.005, 0.01]
+    good["spacecraft"]["joints"] = ["joint1"]
+    p = resolve(good)
+    assert type(p.data.std_min) is float and p.data.std_min == 1.0
+    assert p.sim.target_speed_range == (0.005, 0.01)
+    assert p.spacecraft.joints == ("joint1",)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Inner:
+    n: int
+    pair: tuple[float, float] = (0.0, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Outer:
+    inner: _Inner
+    rates: dict[str, float] = dataclasses.field(default_factory=dict)
+    names: tuple[str, ...] | None = None
+
+
+def test_build_names_each_kind_of_problem() -> None:
+    """The builder's messages: missing keys, tuple lengths, mapping keys, a section that is not a
+    mapping, and the count of the problems after the first (unknown keys come first)."""
+    assert build(_Outer, {"inner": {"n": 1, "pair": [2, 3]}}, "o") == _Outer(_Inner(1, (2.0, 3.0)))
+    with pytest.raises(ConfigError, match=r"^o.inner: missing required key\(s\) \['n'\]$"):
+        build(_Outer, {"inner": {}}, "o")
+    with pytest.raises(ConfigError, match=r"^_Outer: missing required key\(s\) \['inner'\]$"):
+        build(_Outer, None)
+    with pytest.raises(ConfigError, match=r"^o.inner.pair: expected 2 items, got 1$"):
+        build(_Outer, {"inner": {"n": 1, "pair": [1]}}, "o")
+    with pytest.raises(ConfigError, match=r"^o.rates: expected a string, got 1$"):
+        build(_Outer, {"inner": {"n": 1}, "rates": {1: 0.5}}, "o")
+    with pytest.raises(ConfigError, match=r"^o.names\[1\]: expected a string, got 2$"):
+        build(_Outer, {"inner": {"n": 1}, "names": ["a", 2]}, "o")
+    with pytest.raises(ConfigError, match=r"^o.names: expected a list or null, got 'ab'$"):
+        build(_Outer, {"inner": {"n": 1}, "names": "ab"}, "o")
+    with pytest.raises(ConfigError, match=r"^o: expected a mapping for _Outer, got 5$"):
+        build(_Outer, 5, "o")  # type: ignore[arg-type]
+    with pytest.raises(
+        ConfigError,
+        match=r"^o.inner: unknown key\(s\) \['m'\]; known keys: n, pair "
+        r"\(and 1 more: o.inner.pair\)$",
+    ):
+        build(_Outer, {"inner": {"n": 1, "pair": "ab", "m": 0}}, "o")

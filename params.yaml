@@ -127,6 +127,7 @@ policy:
 train:
   epochs: 8
   max_steps: -1
+  seed: null
   batch_size: 32
   accelerator: cpu
   devices: 1

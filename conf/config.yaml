@@ -15,7 +15,7 @@ defaults:
   - profile: cpu
 
 profile: ???  # set by the chosen profile file (its name)
-seed: 0
+seed: 0  # the demonstrations, the train/val split and (unless train.seed) training
 
 sim:
   physics_hz: 240
@@ -120,6 +120,9 @@ policy:
 train:
   epochs: 20
   max_steps: -1  # -1: no limit
+  # the training seed (weights, noise, batch order); null: `seed`. The demonstrations and the
+  # train/val split keep `seed`, so a sweep over train.seed retrains on the same data.
+  seed: null
   batch_size: 16
   accelerator: cpu
   devices: 1

@@ -150,6 +150,10 @@ class TrainConfig:
 
     epochs: int = 20
     max_steps: int = -1  # -1: no step limit
+    # the training seed (initial weights, dropout, CVAE / diffusion noise, batch order); null:
+    # the top-level `seed`. The demonstrations and the train/val split keep the top-level seed,
+    # so a sweep over train.seed retrains on the same data (sweeps/seeds.yaml).
+    seed: int | None = None
     batch_size: int = 16
     # policy name -> its optimisation recipe; `resolve` fills in every registered policy
     recipe: dict[str, RecipeConfig] = field(default_factory=dict)
@@ -303,6 +307,11 @@ class Params:
     paths: PathsConfig
     spacecraft: SpacecraftConfig
     source: str = ""  # the file these came from
+
+    @property
+    def train_seed(self) -> int:
+        """`train.seed`, or the top-level `seed` when it is null."""
+        return self.seed if self.train.seed is None else self.train.seed
 
     def policy_config(self, name: str) -> Any:
         if name not in self.policy:

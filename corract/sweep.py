@@ -446,8 +446,8 @@ def _column(df: Any, name: str) -> str | None:
     return None
 
 
-def sweep_summary(runs_df: Any, over: str = "seed") -> Any:
-    """Mean, std and a 95% interval of every metric across `over` (seeds), per group.
+def sweep_summary(runs_df: Any, over: str | tuple[str, ...] = ("seed", "train.seed")) -> Any:
+    """Mean, std and a 95% interval of every metric across `over` (the seed keys), per group.
 
     `runs_df` has one row per run, in the layout of `mlflow.search_runs`: metrics as
     `metrics.<name>`, the policy and scenario as `policy`/`scenario` (or `tags.`/`params.` of
@@ -460,6 +460,7 @@ def sweep_summary(runs_df: Any, over: str = "seed") -> Any:
     import numpy as np
     import pandas as pd
 
+    overs = (over,) if isinstance(over, str) else tuple(over)
     df = pd.DataFrame(runs_df).copy()
     group: list[str] = []
     for name in ("policy", "scenario"):
@@ -471,7 +472,7 @@ def sweep_summary(runs_df: Any, over: str = "seed") -> Any:
     for col in swept:
         key = col.removeprefix("tags." + TAG_KEY_PREFIX)
         labels = df[col].map(_json_label)
-        if key == over or labels.nunique(dropna=False) <= 1:  # the seeds, or a fixed override
+        if key in overs or labels.nunique(dropna=False) <= 1:  # the seeds, or a fixed override
             continue
         df[key] = labels
         group.append(key)

@@ -9,10 +9,11 @@ optimizer step (Diffusion Policy updates its EMA there). Normalisation lives in 
 receives the cache's `stats`), so batches reach it raw: uint8 images, qpos and actions in joint
 units.
 
-Seeding: `lightning.seed_everything(params.seed, workers=True)` before the policy is built, with
-no per-policy offset. Every policy therefore sees the same train/val split (the data module is
-seeded with the same value) and the same shuffling order, so differences between policies come
-from the models, not from the data they happened to draw. Same seed, same data and CPU -> the same
+Seeding: `lightning.seed_everything(params.train_seed, workers=True)` (`train.seed`, or `seed`
+when null) before the policy is built, with no per-policy offset; the train/val split follows
+`seed` (the data's) and the batch order `train_seed`. Every policy therefore sees the same split
+and the same shuffling order, so differences between policies come from the models, not from the
+data they happened to draw; a sweep over `train.seed` retrains on the same split. Same seed, same data and CPU -> the same
 weights and losses, bit for bit (see tests/train).
 
 Multi-GPU: `train.accelerator`, `train.devices` and `train.strategy` come from params.yaml. For
@@ -201,6 +202,7 @@ def make_datamodule(params: Params, pairs_path: Path, prev_cameras: tuple[str, .
         batch_size=params.train.batch_size,
         val_fraction=d.val_fraction,
         seed=params.seed,
+        shuffle_seed=params.train_seed,
         num_workers=d.loader_workers,
         prev_cameras=tuple(prev_cameras),
         in_memory=d.in_memory,
@@ -321,7 +323,7 @@ def fit(
     out_path = Path(out) if out is not None else default_out
 
     t_start = time.perf_counter()
-    L.seed_everything(params.seed, workers=True, verbose=False)
+    L.seed_everything(params.train_seed, workers=True, verbose=False)
     from corract.data.pairs import check_cache_settings
 
     check_cache_settings(pairs, params.data)
@@ -388,7 +390,8 @@ def fit(
     metrics: dict[str, Any] = {
         "policy": policy_name,
         "profile": params.profile,
-        "seed": params.seed,
+        "seed": params.train_seed,
+        "data_seed": params.seed,
         "epochs": len(summary.history),  # epochs whose end was reached
         "steps": trainer.global_step,
         "resumed_from_step": resumed_step,  # 0: trained from scratch

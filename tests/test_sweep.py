@@ -42,7 +42,10 @@ def test_builtin_grids_validate_against_the_repository_params() -> None:
     seeds = load_grid("seeds", REPO, check_points=False)
     assert seeds.profile == "cpu" and len(seeds.points) == 3
     assert seeds.targets == ("evaluate",)  # policies: only the evaluations and what they need
-    assert seeds.points[0].overrides == {"eval.policies": ["act", "corract", "dp"], "seed": 0}
+    assert seeds.points[0].overrides == {
+        "eval.policies": ["act", "corract", "dp"],
+        "train.seed": 0,
+    }
     gap = load_grid(REPO / "sweeps" / "gap.yaml", REPO, check_points=False)
     assert [p.overrides["data.pair_gap"] for p in gap.points] == [1, 3, 5]
     assert gap.points[0].overrides["eval.policies"] == ["corract"]
@@ -90,7 +93,7 @@ def test_hydra_override_values() -> None:
 def test_overrides_reach_params_as_dvc_writes_them() -> None:
     point = load_grid("seeds", REPO, check_points=False).points[1]
     mapping = dvc_params(REPO, point.set_args("cpu")[1::2])
-    assert mapping["seed"] == 1 and mapping["profile"] == "cpu"
+    assert mapping["train"]["seed"] == 1 and mapping["profile"] == "cpu"
     assert mapping["eval"]["policies"] == ["act", "corract", "dp"]
 
 

@@ -203,12 +203,15 @@ class PairsDataModule(L.LightningDataModule):
         prev_cameras: Sequence[str] = (),
         in_memory: Literal["auto", "always", "never"] = "auto",
         in_memory_max_gb: float = 4.0,
+        shuffle_seed: int | None = None,
     ) -> None:
         super().__init__()
         if in_memory not in ("auto", "always", "never"):
             raise ValueError(f"in_memory: expected 'auto', 'always' or 'never', got {in_memory!r}")
         self.pairs_path = Path(pairs_path)
         self.batch_size, self.val_fraction, self.seed = batch_size, val_fraction, seed
+        # the split follows `seed` (the data's), the batch order `shuffle_seed` (training's)
+        self.shuffle_seed = seed if shuffle_seed is None else shuffle_seed
         self.num_workers, self.prev_cameras = num_workers, tuple(prev_cameras)
         self.in_memory_mode, self.in_memory_max_gb = in_memory, in_memory_max_gb
         attrs = dict(open_pairs(self.pairs_path).attrs)
@@ -248,7 +251,7 @@ class PairsDataModule(L.LightningDataModule):
             shuffle=shuffle,
             num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,
-            generator=torch.Generator().manual_seed(self.seed) if shuffle else None,
+            generator=torch.Generator().manual_seed(self.shuffle_seed) if shuffle else None,
         )
 
     def train_dataloader(self) -> DataLoader:

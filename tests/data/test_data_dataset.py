@@ -110,3 +110,22 @@ def test_loader_workers(pairs: Path) -> None:
     assert loader.persistent_workers
     n = sum(len(b["qpos"]) for b in loader)
     assert n == len(dm.train_set)
+
+
+def test_shuffle_seed_changes_the_order_not_the_split(pairs: Path) -> None:
+    """train.seed (shuffle_seed) retrains on the same split in another batch order."""
+
+    def split_and_order(shuffle_seed: int | None) -> tuple[set, set, torch.Tensor]:
+        dm = PairsDataModule(pairs, 5, 0.25, 0, 0, shuffle_seed=shuffle_seed)
+        dm.setup("fit")
+        low = dm.train_set.cache.low["episode_index"]
+        train_eps = set(low[dm.train_set.indices].tolist())
+        val_eps = set(dm.val_set.cache.low["episode_index"][dm.val_set.indices].tolist())
+        order = torch.cat([b["frame_index"] for b in dm.train_dataloader()])
+        return train_eps, val_eps, order
+
+    base, same, other = split_and_order(None), split_and_order(0), split_and_order(1)
+    assert base[:2] == same[:2] == other[:2]  # the split follows the data seed only
+    assert torch.equal(base[2], same[2])  # null shuffle seed: the data seed
+    assert not torch.equal(base[2], other[2])
+    assert sorted(base[2].tolist()) == sorted(other[2].tolist())  # same samples, reordered

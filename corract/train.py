@@ -13,8 +13,8 @@ Seeding: `lightning.seed_everything(params.train_seed, workers=True)` (`train.se
 when null) before the policy is built, with no per-policy offset; the train/val split follows
 `seed` (the data's) and the batch order `train_seed`. Every policy therefore sees the same split
 and the same shuffling order, so differences between policies come from the models, not from the
-data they happened to draw; a sweep over `train.seed` retrains on the same split. Same seed, same data and CPU -> the same
-weights and losses, bit for bit (see tests/train).
+data they happened to draw; a sweep over `train.seed` retrains on the same split. Same seed, same
+data and CPU -> the same weights and losses, bit for bit (see tests/train).
 
 Multi-GPU: `train.accelerator`, `train.devices` and `train.strategy` come from params.yaml. For
 DDP set `strategy: ddp` and `devices: N` and launch the command under torchrun, e.g.

@@ -127,7 +127,8 @@ def flat_params(params: Params, policy: str, **extra: Any) -> dict[str, Any]:
     out: dict[str, Any] = {
         "policy_name": policy,
         "profile": params.profile,
-        "seed": params.seed,
+        "seed": params.train_seed,
+        "data_seed": params.seed,
         "git_commit": git_commit() or "unknown",
         "params_file": params.source,
     }
@@ -147,7 +148,7 @@ def make_logger(params: Params, policy: str, kind: str = "train") -> Any:
     ensure_experiment(uri)
     return MLFlowLogger(
         experiment_name=EXPERIMENT,
-        run_name=run_name(kind, policy, params.profile, params.seed),
+        run_name=run_name(kind, policy, params.profile, params.train_seed),
         tracking_uri=uri,
         tags=run_tags(params, kind, policy),
         log_model=False,  # the policy checkpoint is logged explicitly by `log_result`

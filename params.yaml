@@ -143,6 +143,7 @@ train:
   eval_every_epochs: 2
   eval_episodes: 4
   eval_scenario: standard
+  eval_seed_offset: 50000
   recipe:
     act:
       optimizer: adamw

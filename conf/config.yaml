@@ -141,10 +141,13 @@ train:
   resume: true
   # Closed-loop evaluation during training: every eval_every_epochs epochs (0: off) a few
   # episodes of eval_scenario (1 worker, latency 0), logged as eval/success at the step. Off by
-  # default (each episode costs a full 30 s rollout); the cpu profile turns it on.
+  # default (each episode costs a full 30 s rollout); the cpu profile turns it on. Seeds from
+  # eval_seed_offset: validation seeds, apart from the demonstrations' (seed + 0..episodes-1)
+  # and the test seeds (eval.seed_offset), so this curve never looks at the test episodes.
   eval_every_epochs: 0
   eval_episodes: 3
   eval_scenario: standard
+  eval_seed_offset: 50000
   # Optimisation per policy: AdamW, lr (lr_backbone: the backbones' rate, null = lr), betas, eps,
   # weight_decay, scheduler constant | cosine (per step, to 0 at the last step) after
   # warmup_steps of linear warm-up, grad_clip (max norm, 0: off). Defaults: each method's

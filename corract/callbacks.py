@@ -92,10 +92,10 @@ class ClosedLoopEval(Callback):
 
     The policy (its training weights; DP's EMA weights, as it samples with them) is saved to a
     temporary file with `save_policy` and run by `corract.evaluate.evaluate` (one worker, in this
-    process) for `episodes` seeds from `eval.seed_offset` on `scenario`, latency 0. The success
-    rate is logged as `eval/success` at the global step, on rank zero, and kept in `history`
-    ((step, rate) pairs). The same seeds as `corract eval`'s first ones: a progress signal, not a
-    held-out score.
+    process) for `episodes` seeds from `train.eval_seed_offset` on `scenario`, latency 0. The
+    success rate is logged as `eval/success` at the global step, on rank zero, and kept in
+    `history` ((step, rate) pairs). Validation seeds, disjoint from the demonstrations' and from
+    `corract eval`'s test seeds (checked when params load).
 
     The evaluation must not change training: torch's thread count (the worker sets 1) and the
     random states it draws from are restored, and the policy returns to training mode.
@@ -134,7 +134,7 @@ class ClosedLoopEval(Callback):
                     checkpoint=str(path),
                     scenario=self.scenario,
                     cells=(None,),
-                    seeds=tuple(p.eval.seed_offset + i for i in range(self.episodes)),
+                    seeds=tuple(p.train.eval_seed_offset + i for i in range(self.episodes)),
                     sim=p.sim,
                     gap=p.data.pair_gap,
                     latency_ms=0.0,

@@ -177,10 +177,13 @@ class TrainConfig:
     resume: bool = True
     # Closed-loop evaluation during training (corract.train.ClosedLoopEval): every this many
     # epochs (0: off) eval_episodes episodes of eval_scenario through corract.evaluate (1 worker,
-    # latency 0, the first seeds of eval.seed_offset), logged as eval/success at the step.
+    # latency 0, seeds from eval_seed_offset), logged as eval/success at the step. Validation
+    # seeds: apart from the demonstrations' and from the test seeds (eval.seed_offset), so
+    # watching this curve (or picking a checkpoint by it) never looks at the test episodes.
     eval_every_epochs: int = 0
     eval_episodes: int = 3
     eval_scenario: str = "standard"
+    eval_seed_offset: int = 50_000
 
     def resolved_precision(self) -> str:
         """`precision`, with "auto" decided by this machine's hardware.
@@ -213,6 +216,8 @@ class TrainConfig:
             raise ValueError("checkpoint_every_n_steps must be non-negative (0: epoch ends only)")
         if self.eval_every_epochs < 0 or self.eval_episodes < 1:
             raise ValueError("need eval_every_epochs >= 0 (0: off) and eval_episodes >= 1")
+        if self.eval_seed_offset < 0:
+            raise ValueError("eval_seed_offset must be non-negative")
 
     def recipe_for(self, policy: str) -> RecipeConfig:
         """The recipe of `policy` (the registered reference recipe if params name none)."""
@@ -399,7 +404,35 @@ def resolve(raw: dict[str, Any], source: str = "params") -> Params:
         }
     except ConfigError as err:
         raise ConfigError(f"{source}: {err}") from None
-    return Params(profile=profile, seed=seed, policy=policy, source=source, **sections)
+    params = Params(profile=profile, seed=seed, policy=policy, source=source, **sections)
+    _check_seed_ranges(params)
+    return params
+
+
+def _check_seed_ranges(p: Params) -> None:
+    """Demonstrations (seed + 0..data.episodes-1), validation episodes during training
+    (train.eval_seed_offset + 0..train.eval_episodes-1) and test episodes (eval.seed_offset +
+    0..eval.episodes-1) must use disjoint seeds: an overlap would score a policy on an episode it
+    was trained on, or pick a checkpoint by its test score. (Validation only counts when
+    train.eval_every_epochs is on.)"""
+    ranges = {"demonstrations (seed, data.episodes)": (p.seed, p.data.episodes)}
+    if p.train.eval_every_epochs > 0:
+        ranges["validation (train.eval_seed_offset, train.eval_episodes)"] = (
+            p.train.eval_seed_offset,
+            p.train.eval_episodes,
+        )
+    ranges["test (eval.seed_offset, eval.episodes)"] = (
+        p.eval.seed_offset,
+        max(p.eval.episodes, p.eval.grid_episodes),
+    )
+    items = list(ranges.items())
+    for i, (name_a, (a, n)) in enumerate(items):
+        for name_b, (b, m) in items[i + 1 :]:
+            if a < b + m and b < a + n:
+                raise ConfigError(
+                    f"{p.source}: the seeds of {name_a} [{a}, {a + n}) and of {name_b} "
+                    f"[{b}, {b + m}) overlap; move one of the offsets"
+                )
 
 
 def _no_env_profile() -> None:

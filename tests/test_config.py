@@ -372,3 +372,20 @@ def test_build_names_each_kind_of_problem() -> None:
         r"\(and 1 more: o.inner.pair\)$",
     ):
         build(_Outer, {"inner": {"n": 1, "pair": "ab", "m": 0}}, "o")
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "value", "names"),
+    [
+        ("train", "eval_seed_offset", 100_002, "validation .* and of test"),
+        ("train", "eval_seed_offset", 10, "demonstrations .* and of validation"),
+        ("eval", "seed_offset", 30, "demonstrations .* and of test"),
+    ],
+)
+def test_overlapping_seed_ranges_are_an_error(raw: dict, section, key, value, names) -> None:
+    raw = copy.deepcopy(raw)
+    raw["train"]["eval_every_epochs"] = 1
+    raw[section][key] = value
+    with pytest.raises(ConfigError, match=f"p.yaml: the seeds of {names}.*overlap"):
+        resolve(raw, "p.yaml")
+    resolve(copy.deepcopy(raw) | {section: {**raw[section], key: 200_000}}, "p.yaml")

@@ -9,7 +9,8 @@
 # stage's `params:` are the keys its command reads that can change its outputs; read but left
 # out, as they change speed or where tracking goes, not results: data.workers (record: an
 # episode does not depend on the worker that runs it), eval.workers (evaluate: rows do not depend
-# on the worker count, tested), paths.mlflow_db (train). Stage commands pass their paths
+# on the worker count, tested), paths.mlflow_db (train), inference (train: the weights do not
+# depend on it; the policy file stores it, but evaluate applies params' own). Stage commands pass their paths
 # explicitly, so `paths.*` are not parameters (but evaluate's latency file, found under
 # paths.bench_dir). A stage's `deps:` cover every project module its command imports
 # (tests/test_dvc_stages.py checks this).
@@ -142,7 +143,6 @@ stages:
       - policy.${item.policy}
       - seed
       - profile
-      - inference
       - data.val_fraction
       - data.loader_workers
       - data.in_memory
@@ -271,6 +271,9 @@ stages:
       - sim
       - spacecraft
       - data.pair_gap
+      # how chunks are executed: applied here, not baked into the policy file, so changing
+      # them re-runs the evaluation only
+      - inference
     outs:
       - results/eval/${item.policy}-${item.scenario}/episodes.parquet
       - results/eval/${item.policy}-${item.scenario}/traces

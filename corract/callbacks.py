@@ -141,6 +141,7 @@ class ClosedLoopEval(Callback):
                     spacecraft=p.spacecraft,
                     keep_traces=0,
                     record=0,
+                    inference=p.inference,
                 )
                 rows = [r["row"] for r in evaluate(spec, workers=1)]
         finally:

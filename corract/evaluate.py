@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from corract.config import InferenceConfig
 from corract.metrics import cluster_divergence, tool_points, wilson_interval
 from corract.spacecraft import SpacecraftConfig
 from sim.platform import ARM_JOINTS
@@ -42,6 +43,8 @@ class EvalSpec:
     spacecraft: SpacecraftConfig = field(default_factory=SpacecraftConfig)
     keep_traces: int = 3  # episodes whose traces (chunks, torques) are returned
     record: int = 1  # episodes whose camera frames are returned (videos)
+    # execution settings (params' `inference`); None: the ones stored in the policy file
+    inference: InferenceConfig | None = None
 
     def episodes(self) -> list[tuple[int, int | None, int]]:
         """(index, cell, seed) of every episode, cells outermost."""
@@ -84,6 +87,8 @@ def _init_worker(spec: EvalSpec) -> None:
 
         policy = load_policy(spec.checkpoint)
         check_compatible(policy, spec)
+        if spec.inference is not None:
+            policy.set_inference(spec.inference)
         source = PolicySource(policy, spec.gap)
         inf = policy.inference
         aggregate, steps = policy.execution
@@ -148,6 +153,12 @@ def _episode(task: tuple[int, int | None, int]) -> dict[str, Any]:
     record = index < spec.record
     trace = run_episode(env, w["source"], w["executor"], seed, cell=cell, record=record)
     row, extra = episode_row(spec, trace, w["model"], cell, seed)
+    ex = w["executor"]  # how chunks were executed (params' inference, or DP's own queue)
+    row.update(
+        temporal_agg=bool(ex.aggregate),
+        agg_k=float(ex.agg_k) if ex.aggregate else float("nan"),
+        n_action_steps=1 if ex.aggregate else int(ex.n_action_steps),
+    )
     keep = index < spec.keep_traces
     return {
         "index": index,

@@ -176,6 +176,39 @@ def test_rows_are_identical_for_one_and_two_workers(tmp_path, act_file):
     ]
 
 
+def test_params_inference_applies_at_evaluation(tmp_path, act_file):
+    """The policy file stores the settings it was trained with (aggregation on); `corract eval`
+    executes with params' `inference` instead, and records what it used."""
+    params = tmp_path / "params.yaml"
+    write_params(params, "smoke", ["inference.temporal_agg=false", "inference.n_action_steps=5"])
+    common = ["--policy", "act", "--checkpoint", str(act_file), "--latency-ms", "0"]
+    common += ["--scenario", "standard", "--episodes", "1", "--seed", "7", "--workers", "1"]
+    runs = {
+        "stored": ["--profile", "smoke"],
+        "params": ["--params", str(params)],
+    }
+    rows = {}
+    for name, how in runs.items():
+        res = runner.invoke(
+            app, ["eval", *common, *how, "--out", str(tmp_path / name), "--no-track"]
+        )
+        assert res.exit_code == 0, res.output
+        rows[name] = pd.read_parquet(tmp_path / name / "episodes.parquet").iloc[0]
+    stored, queued = rows["stored"], rows["params"]
+    assert stored["temporal_agg"] and stored["n_action_steps"] == 1
+    assert not queued["temporal_agg"] and queued["n_action_steps"] == 5
+    steps = round(stored["episode_seconds"] * stored["control_hz"])
+    assert stored["chunks"] == steps  # a query every step
+    assert queued["chunks"] == -(-round(queued["episode_seconds"] * queued["control_hz"]) // 5)
+    metrics = json.loads((tmp_path / "params" / "metrics.json").read_text())
+    assert metrics["execution"] == {
+        "temporal_agg": False,
+        "agg_k": None,
+        "agg_convention": "paper",
+        "n_action_steps": 5,
+    }
+
+
 def test_expert_through_eval_matches_sim_rollout(tmp_path):
     res = _eval(
         [

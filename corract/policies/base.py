@@ -122,8 +122,16 @@ class Policy(nn.Module):
             "img_std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False
         )
         self._queue: deque[Tensor] = deque()
+        self.set_inference(self.inference)
+
+    def set_inference(self, inference: InferenceConfig) -> None:
+        """Use these execution settings from now on (temporal aggregation, its k and convention,
+        actions per chunk). A policy file stores the settings it was trained with; evaluation
+        applies the ones in params instead, so changing them does not mean retraining."""
+        self.inference = inference
+        self._queue.clear()
         self._aggregator = TemporalAggregator(
-            f.chunk_size, self.inference.agg_k, self.inference.agg_convention
+            self.features.chunk_size, inference.agg_k, inference.agg_convention
         )
 
     # ----- normalisation -------------------------------------------------------------------

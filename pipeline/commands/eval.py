@@ -106,6 +106,7 @@ def run_eval(
         spacecraft=params.spacecraft,
         keep_traces=params.eval.keep_traces,
         record=params.eval.videos,
+        inference=params.inference,
     )
     train_run = None
     if policy != "expert":  # fail here, before any worker starts or anything is written
@@ -127,6 +128,13 @@ def run_eval(
         "profile": params.profile,
         "latency_source": latency_source,
         "workers": workers,
+        # how chunks were executed (params' inference; DP runs its own queue)
+        "execution": {
+            "temporal_agg": rows[0]["temporal_agg"],
+            "agg_k": rows[0]["agg_k"] if rows[0]["temporal_agg"] else None,
+            "agg_convention": params.inference.agg_convention,
+            "n_action_steps": rows[0]["n_action_steps"],
+        },
         **summarize(rows),
     }
     with atomic_dir(out) as tmp:
@@ -216,6 +224,7 @@ def _track(params: Any, spec: Any, metrics: dict, out: Path, train_run: str | No
                 "latency_ms": spec.latency_ms,
                 "latency_source": metrics["latency_source"],
                 "control_hz": spec.sim.control_hz,
+                **{f"execution.{k}": v for k, v in metrics["execution"].items()},
             }
         )
         mlflow.log_metrics(

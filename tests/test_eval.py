@@ -243,6 +243,8 @@ def test_expert_through_eval_matches_sim_rollout(tmp_path):
         (["--policy", "expert", "--scenario", "moon"], "unknown scenario 'moon'"),
         (["--policy", "expert", "--scenario", "standard", "--cell", "1"], "has no grid cells"),
         (["--policy", "act", "--checkpoint", "ACT"], "no latency measurement"),  # no bench run
+        (["--policy", "expert", "--address", "tcp://127.0.0.1:1"], "only with --runner dask"),
+        (["--policy", "expert", "--runner", "slurm"], "runner.kind: expected one of"),
     ],
 )
 def test_bad_input_is_a_clear_error_and_writes_nothing(

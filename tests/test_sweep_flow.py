@@ -285,6 +285,28 @@ def test_evaluation_episodes_fan_out_as_tasks(monkeypatch: pytest.MonkeyPatch) -
         evaluate_with_prefect(dataclasses.replace(spec), RunnerSpec("threads", workers=2))
 
 
+def test_corract_eval_on_a_dask_cluster_gives_the_local_rows(tmp_path: Path) -> None:
+    """`corract eval --runner dask`: the episodes run as Prefect tasks on a Dask LocalCluster
+    (127.0.0.1) and give the very rows of the local worker pool."""
+    pytest.importorskip("prefect_dask")
+    import pandas as pd
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    common = ["eval", "--policy", "expert", "--episodes", "2", "--seed", "3", "--workers"]
+    common_tail = ["--profile", "smoke", "--no-track"]
+    runs = {"local": ["1"], "dask": ["2", "--runner", "dask"]}
+    rows = {}
+    for name, how in runs.items():
+        out = tmp_path / name
+        res = CliRunner().invoke(app, [*common, *how, "--out", str(out), *common_tail])
+        assert res.exit_code == 0, res.output
+        rows[name] = pd.read_parquet(out / "episodes.parquet").drop(columns="wall_seconds")
+        assert sorted(p.name for p in (out / "traces").iterdir()) == ["seed3.npz", "seed4.npz"]
+    pd.testing.assert_frame_equal(rows["local"], rows["dask"])
+
+
 def test_flows_never_import_torch_or_lightning() -> None:
     code = (
         "import sys, pipeline.flows, pipeline.commands.sweep; "

@@ -61,8 +61,15 @@ def run_eval(
     params: Any,
     track: bool = True,
     progress: bool = True,
+    runner: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
-    """Everything `corract eval` does; returns the metrics. Validates before writing anything."""
+    """Everything `corract eval` does; returns the metrics. Validates before writing anything.
+
+    `runner` "local" runs the episodes in this machine's worker processes; "processes", "dask"
+    or "ray" (with `address`: a cluster's scheduler) runs them as Prefect tasks
+    (`pipeline.flows.evaluate_with_prefect`), the same rows either way.
+    """
     import sim
     from corract.data.atomic import atomic_dir
     from corract.evaluate import EvalSpec, check_compatible, summarize
@@ -118,7 +125,19 @@ def run_eval(
             "mlflow_run_id"
         )
 
-    results = _run_with_progress(spec, workers, progress)
+    runner_spec = None
+    if runner != "local":
+        from corract.sweep import RunnerSpec
+
+        runner_spec = RunnerSpec(kind=runner, workers=workers, address=address)  # checks it
+    elif address is not None:
+        raise ValueError("--address: only with --runner dask or ray")
+    if runner_spec is None:
+        results = _run_with_progress(spec, workers, progress)
+    else:
+        from pipeline.flows import evaluate_with_prefect
+
+        results = evaluate_with_prefect(spec, runner_spec)
     rows = [r["row"] for r in results]
     for r in rows:
         r["latency_source"] = latency_source
@@ -254,6 +273,12 @@ def register(app: typer.Typer) -> None:
         profile: str = profile_option(),
         params_file: Path = params_option(),
         track: bool = typer.Option(True, help="log an MLflow run"),
+        runner: str = typer.Option(
+            "local",
+            help="local (this machine's worker processes), or processes, dask or ray: the "
+            "episodes as Prefect tasks",
+        ),
+        address: str = typer.Option(None, help="a Dask scheduler or Ray cluster (with --runner)"),
     ) -> None:
         """Run closed-loop episodes of a policy and write rows, metrics, traces and videos."""
         from corract.config import params_from_cli
@@ -271,6 +296,8 @@ def register(app: typer.Typer) -> None:
             out,
             params,
             track,
+            runner=runner,
+            address=address,
         )
         lo, hi = m["success_ci95"]
         typer.echo(

@@ -259,6 +259,9 @@ stages:
       - pipeline/commands/__init__.py
       - pipeline/commands/eval.py
       - pipeline/tracking.py
+      # --runner dask|processes|ray (episodes as Prefect tasks)
+      - corract/sweep.py
+      - pipeline/flows.py
     params:
       - profile
       - eval.episodes

@@ -62,11 +62,19 @@ def _differences(a: Any, b: Any, prefix: str = "") -> list[str]:
     return [] if a == b else [prefix or "(all)"]
 
 
-def resume_check(last: Path, key: dict[str, Any], module: nn.Module) -> tuple[int | None, str]:
+def resume_check(
+    last: Path,
+    key: dict[str, Any],
+    module: nn.Module,
+    epochs: int | None = None,
+    max_steps: int = -1,
+) -> tuple[int | None, str]:
     """(the checkpoint's global step, "") when `last` can be resumed by this run, else (None, why).
 
-    Loaded with weights_only=True (Lightning checkpoints of `fit` hold tensors and plain values
-    only); a file cut short by a kill while it was written is reported, not raised.
+    A checkpoint past this run's plan (more than `epochs` epochs or `max_steps` steps in) is not
+    resumed: Lightning would stop at once and the shorter plan would export the longer run's
+    weights. Loaded with weights_only=True (Lightning checkpoints of `fit` hold tensors and plain
+    values only); a file cut short by a kill while it was written is reported, not raised.
     """
     try:
         ckpt = torch.load(last, map_location="cpu", weights_only=True)
@@ -80,4 +88,9 @@ def resume_check(last: Path, key: dict[str, Any], module: nn.Module) -> tuple[in
     shapes = lambda sd: {k: tuple(v.shape) for k, v in sd.items()}
     if shapes(ckpt.get("state_dict") or {}) != shapes(module.state_dict()):
         return None, "its parameters do not fit this model (the model's code changed)"
-    return int(ckpt.get("global_step", 0)), ""
+    step, epoch = int(ckpt.get("global_step", 0)), int(ckpt.get("epoch", 0))
+    if epochs is not None and epoch > epochs:
+        return None, f"it is {epoch} epochs in, past this run's {epochs}"
+    if max_steps > 0 and step > max_steps:
+        return None, f"it is {step} steps in, past this run's max_steps {max_steps}"
+    return step, ""

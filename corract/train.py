@@ -30,7 +30,8 @@ file (`models/<policy>.lightning/`, a persistent DVC output), at every epoch end
 (`trainer.fit(ckpt_path=...)`) when its hyperparameters (the resume key: policy, its config and
 recipe, seed, batch size, data) and parameter shapes match this run's; otherwise it starts fresh
 and says why. The planned length (epochs, max_steps) is not part of the key: a finished run
-resumed with more epochs trains on.
+resumed with more epochs trains on; one already past a shorter plan is not resumed (it would
+export the longer run's weights as the shorter plan's).
 """
 
 from __future__ import annotations
@@ -341,7 +342,11 @@ def fit(
     resume_from: Path | None = None
     resumed_step = 0
     if last.exists():
-        step, why = resume_check(last, key, module) if cfg.resume else (None, "train.resume: false")
+        step, why = (
+            resume_check(last, key, module, cfg.epochs, cfg.max_steps)
+            if cfg.resume
+            else (None, "train.resume: false")
+        )
         if step is None:
             _say(f"{policy_name}: not resuming from {last}: {why}; training from scratch")
         else:

@@ -102,6 +102,17 @@ def test_longer_plan_continues_and_other_config_starts_fresh(
     b = fit(smoke_params, "act", pairs_path, out, max_steps=5, callbacks=[first], **run)
     assert first.first == 2 and b.metrics["steps"] == 5 and b.metrics["resumed_from_step"] == 2
 
+    # a shorter plan than the checkpoint's progress trains afresh (never exports the longer run)
+    capfd.readouterr()
+    short = fit(smoke_params, "act", pairs_path, out, max_steps=3, **run)
+    assert short.metrics["steps"] == 3 and short.metrics["resumed_from_step"] == 0
+    assert "it is 5 steps in, past this run's max_steps 3" in capfd.readouterr().out
+    fit(smoke_params, "act", pairs_path, out, epochs=2, progress=False)  # 8 steps, 2 epochs
+    capfd.readouterr()
+    one = fit(smoke_params, "act", pairs_path, out, epochs=1, progress=False)
+    assert one.metrics["steps"] == 4 and one.metrics["resumed_from_step"] == 0
+    assert "it is 2 epochs in, past this run's 1" in capfd.readouterr().out
+
     capfd.readouterr()
     recipe = dataclasses.replace(smoke_params.train.recipe["act"], lr=3e-4)
     other = _with_train(smoke_params, recipe={**smoke_params.train.recipe, "act": recipe})

@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import pytest
-from dvc.repo import Repo
 
 from corract.config import write_params
 
@@ -60,7 +59,9 @@ def project(tmp_path: Path) -> tuple[Path, dict]:
     env.pop("CORRACT_PROFILE", None)
     env.pop("MLFLOW_TRACKING_URI", None)
     _run(["git", "init", "-q", "-b", "main"], proj, env)
-    Repo.init(str(proj)).close()  # `dvc init`, without another interpreter's start-up
+    # `dvc init` in its own process: DVC's in-process logger keeps the stream it first saw,
+    # which pytest may since have closed (the suite's worker runs other modules first)
+    _run([sys.executable, "-m", "dvc", "init", "-q"], proj, env)
     with (proj / ".dvc" / "config").open("a") as f:
         f.write("[core]\n    analytics = false\n[hydra]\n    enabled = true\n")
     shutil.copytree(ROOT / "conf", proj / "conf")

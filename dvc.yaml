@@ -266,6 +266,7 @@ stages:
       - profile
       - eval.episodes
       - eval.grid_episodes
+      - eval.max_cells
       - eval.seed_offset
       - eval.latency_ms
       - eval.keep_traces

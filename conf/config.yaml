@@ -176,6 +176,7 @@ eval:
               monte_carlo, grayscale]
   episodes: 20  # per policy and main scenario
   grid_episodes: 1  # per cell of monte_carlo / grayscale
+  max_cells: null  # at most this many cells per grid, evenly spread (null: every cell)
   seed_offset: 100000  # evaluation seeds never overlap the training seeds
   workers: 2
   keep_traces: 3

@@ -267,6 +267,9 @@ class EvalConfig:
     )
     seed_offset: int = 100_000  # evaluation seeds never overlap the training seeds
     grid_episodes: int = 1  # episodes per cell of a grid scenario (monte_carlo, grayscale)
+    # at most this many cells of a grid, spread evenly over it (None: every cell); the smoke
+    # profile's, so that its pipeline exercises the grid stages in seconds
+    max_cells: int | None = None
     # inference latency (ms) per policy; a missing entry: the bench stage's measurement
     latency_ms: dict[str, float] = field(default_factory=dict)
     workers: int = 2
@@ -276,6 +279,10 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if self.episodes < 1 or self.grid_episodes < 1:
             raise ValueError("episodes and grid_episodes must be at least 1")
+        if self.max_cells is not None and self.max_cells < 1:
+            raise ValueError(
+                f"max_cells must be at least 1 (or null: every cell), got {self.max_cells}"
+            )
         if self.workers < 1:
             raise ValueError("workers must be at least 1")
         if self.keep_traces < 0 or self.videos < 0:

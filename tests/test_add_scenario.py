@@ -19,16 +19,15 @@ copy, on the copy's code (PYTHONPATH), and checks one promise:
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
 import yaml
+
+from bench.smoke_repro import copy_env, copy_repository, repository_state, run
 
 pytestmark = pytest.mark.slow
 
@@ -63,22 +62,8 @@ class Brisk(Scenario):
 IMPORTS = "from sim.scenarios import (  # noqa: F401  (register)\n"
 
 
-def _run(args: list[str], cwd: Path, env: dict, timeout: float = 600) -> str:
-    res = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
-    assert res.returncode == 0, f"{' '.join(args)}:\n{res.stdout}\n{res.stderr}"
-    return res.stdout
-
-
-def _git_state() -> str:
-    """The repository's status (tracked changes and untracked files) and params.yaml."""
-    status = subprocess.run(
-        ["git", "status", "--porcelain"], cwd=ROOT, capture_output=True, text=True, check=True
-    ).stdout
-    return status + (ROOT / "params.yaml").read_text()
-
-
 def _evaluate_stages(copy: Path, env: dict) -> set[str]:
-    names = _run(["dvc", "stage", "list", "--name-only"], copy, env).split()
+    names = run(["dvc", "stage", "list", "--name-only"], copy, env).split()
     return {n for n in names if n.startswith("evaluate@")}
 
 
@@ -86,26 +71,9 @@ def _evaluate_stages(copy: Path, env: dict) -> set[str]:
 def copy(tmp_path_factory) -> tuple[Path, dict, dict]:
     """The copy with `brisk` added and a smoke params.yaml listing it; its environment; and its
     stages before the params line. The repository must be left as it was."""
-    before = _git_state()
-    copy = tmp_path_factory.mktemp("add_scenario") / "repo"
-    tracked = subprocess.run(
-        ["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True, check=True
-    ).stdout.split("\0")
-    for rel in filter(None, tracked):
-        if (ROOT / rel).is_file():
-            (copy / rel).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(ROOT / rel, copy / rel)
-    bindir = str(Path(sys.executable).parent)  # corract and dvc beside this interpreter
-    env = {
-        **os.environ,
-        "PATH": f"{bindir}{os.pathsep}{os.environ.get('PATH', '')}",
-        "PYTHONPATH": str(copy),  # the copy's code, not the repository's
-        "DVC_NO_ANALYTICS": "1",
-        "OMP_NUM_THREADS": "1",
-    }
-    for var in ("CORRACT_PROFILE", "MLFLOW_TRACKING_URI"):
-        env.pop(var, None)
-    _run(["git", "init", "-q"], copy, env)  # DVC wants a git repository; no commit needed
+    before = repository_state()
+    copy = copy_repository(tmp_path_factory.mktemp("add_scenario") / "repo")
+    env = {**copy_env(copy), "OMP_NUM_THREADS": "1"}
 
     # the registry entry: the module and its import line
     (copy / "sim" / "scenarios" / f"{NAME}.py").write_text(MODULE)
@@ -116,7 +84,7 @@ def copy(tmp_path_factory) -> tuple[Path, dict, dict]:
     stages_before = _evaluate_stages(copy, env)  # the repository's params.yaml, without brisk
 
     # the params line
-    _run(
+    run(
         ["corract", "params", "use", "smoke", "--set", f"eval.scenarios=[standard,{NAME}]"],
         copy,
         env,
@@ -124,7 +92,7 @@ def copy(tmp_path_factory) -> tuple[Path, dict, dict]:
     params = yaml.safe_load((copy / "params.yaml").read_text())
     assert params["eval"]["scenarios"] == ["standard", NAME]
     yield copy, env, {"params": params, "stages_before": stages_before}
-    assert _git_state() == before  # nothing in the repository was modified or written
+    assert repository_state() == before  # nothing in the repository was modified or written
 
 
 def test_the_params_line_gives_evaluate_stages(copy) -> None:
@@ -140,7 +108,7 @@ def test_the_params_line_gives_evaluate_stages(copy) -> None:
 
 def test_the_registry_parametrized_env_tests_cover_it(copy) -> None:
     root, env, _ = copy
-    out = _run(
+    out = run(
         [
             sys.executable,
             "-m",
@@ -164,7 +132,7 @@ def test_the_registry_parametrized_env_tests_cover_it(copy) -> None:
 
 def test_the_report_gets_a_row(copy) -> None:
     root, env, ctx = copy
-    _run(
+    run(
         [
             "corract",
             "eval",
@@ -189,7 +157,7 @@ def test_the_report_gets_a_row(copy) -> None:
     assert (metrics["scenario"], metrics["profile"], metrics["episodes"]) == (NAME, "smoke", 1)
 
     report = root / "results" / "report"
-    _run(
+    run(
         ["corract", "report", "--eval-dir", "results/eval", "--out", str(report), "--no-mlflow"],
         root,
         env,

@@ -179,6 +179,10 @@ def test_bad_value_is_caught_by_post_init(raw: dict) -> None:
     bad["sim"]["control_hz"] = 7  # 240 is not a multiple of 7
     with pytest.raises(ConfigError, match="sim: physics_hz"):
         resolve(bad, source="p.yaml")
+    bad = copy.deepcopy(raw)
+    bad["eval"]["max_cells"] = 0
+    with pytest.raises(ConfigError, match="eval: max_cells must be at least 1"):
+        resolve(bad, source="p.yaml")
 
 
 def test_bad_profile_and_literal(raw: dict) -> None:

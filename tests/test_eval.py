@@ -18,6 +18,7 @@ from corract.policies.io import save_policy
 from corract.policies.summary import features_from_params
 from corract.rollout import Executor, PolicySource, latency_steps, run_episode
 from pipeline.cli import app
+from pipeline.commands.eval import spread_cells
 
 runner = CliRunner()
 
@@ -75,6 +76,46 @@ def test_a_late_chunk_drops_its_stale_actions(aggregate):
         assert executed[5] == 4.0  # ... then its last action while chunk 3 is still late
         assert executed[6:8] == [303.0, 304.0]  # chunk 3's actions for steps 6, 7
         assert executed[9] == 603.0
+
+
+@pytest.mark.parametrize(
+    ("n", "at_most", "cells"),
+    [
+        (25, 2, (0, 24)),
+        (20, 3, (0, 10, 19)),
+        (5, None, (0, 1, 2, 3, 4)),
+        (3, 9, (0, 1, 2)),
+        (25, 1, (0,)),
+    ],
+)
+def test_max_cells_spreads_over_the_grid(n, at_most, cells):
+    assert spread_cells(n, at_most) == cells
+
+
+def test_a_grid_evaluates_max_cells_of_its_cells(tmp_path):
+    params = write_params(
+        tmp_path / "p.yaml", "smoke", ["eval.max_cells=2", "sim.episode_seconds=1.0"]
+    )
+    res = runner.invoke(
+        app,
+        [
+            "eval",
+            "--policy",
+            "expert",
+            "--scenario",
+            "grayscale",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path / "ev"),
+            "--params",
+            params.source,
+            "--no-track",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    rows = pd.read_parquet(tmp_path / "ev" / "episodes.parquet")
+    assert list(rows["cell"]) == [0, 19]
 
 
 def test_without_latency_the_queue_equals_select_action(smoke, act_file):

@@ -6,7 +6,7 @@ profile: smoke
 sim: {image_height: 48, image_width: 64, episode_seconds: 30.0}
 data: {episodes: 4, image_height: 48, image_width: 64, chunk_size: 10, loader_workers: 0}
 train: {epochs: 1, batch_size: 8, log_every_n_steps: 1, sanity_val_steps: 0}
-eval: {episodes: 2}
+eval: {episodes: 2, max_cells: 2}  # two cells of each grid: its first and last
 policy:
   act: &act_smoke
     {d_model: 32, dim_feedforward: 64, n_heads: 2, n_encoder_layers: 1, n_decoder_layers: 1,

@@ -25,6 +25,19 @@ import typer
 from pipeline.commands import params_option, profile_option
 
 
+def spread_cells(n: int, at_most: int | None) -> tuple[int, ...]:
+    """`at_most` of a grid's `n` cells, evenly spread from the first to the last (all: None).
+
+    >>> spread_cells(25, 3)
+    (0, 12, 24)
+    """
+    if at_most is None or at_most >= n:
+        return tuple(range(n))
+    if at_most == 1:
+        return (0,)
+    return tuple(round(i * (n - 1) / (at_most - 1)) for i in range(at_most))
+
+
 def latency_for(policy: str, params: Any, override: float | None) -> tuple[float, str]:
     """The latency (ms) a policy runs with, and where it came from."""
     if policy == "expert":
@@ -89,7 +102,11 @@ def run_eval(
     if cell is not None and not 0 <= cell < len(grid):
         raise ValueError(f"--cell: scenario {scenario!r} has cells 0..{len(grid) - 1}")
     cells: tuple[int | None, ...] = (
-        (cell,) if cell is not None else tuple(range(len(grid))) if grid else (None,)
+        (cell,)
+        if cell is not None
+        else spread_cells(len(grid), params.eval.max_cells)
+        if grid
+        else (None,)
     )
     if policy != "expert":
         checkpoint = checkpoint or Path(params.paths.models_dir) / f"{policy}.ckpt"

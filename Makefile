@@ -11,7 +11,7 @@ export PREFECT_HOME := $(CURDIR)/.prefect
 # DVC stages call `corract ...`: the venv's bin comes first on PATH
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
-.PHONY: setup test lint format repro clean
+.PHONY: setup test test-pipeline lint format repro clean
 
 setup: $(STAMP)
 
@@ -33,6 +33,9 @@ format: setup
 
 test: setup lint
 	$(VENV)/bin/pytest -q
+
+test-pipeline: setup  # `dvc repro` of the whole smoke pipeline in a temporary copy (~5 min)
+	$(VENV)/bin/pytest -q -m pipeline -n 0 tests/test_pipeline_smoke.py
 
 repro: setup
 	$(VENV)/bin/dvc repro

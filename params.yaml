@@ -201,6 +201,7 @@ eval:
   - grayscale
   episodes: 20
   grid_episodes: 1
+  max_cells: null
   seed_offset: 100000
   workers: 2
   keep_traces: 3

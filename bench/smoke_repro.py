@@ -105,6 +105,7 @@ def timed_repro(copy: Path, env: dict, timeout: float = 1800) -> dict:
         m = STAGE_LINE.match(line.strip())
         if m:
             starts.append((m.group(1), time.perf_counter() - t0))
+            print(f"{starts[-1][1]:7.1f} s  {m.group(1)}", file=sys.stderr, flush=True)
         if time.perf_counter() - t0 > timeout:
             proc.kill()
             break
@@ -113,7 +114,7 @@ def timed_repro(copy: Path, env: dict, timeout: float = 1800) -> dict:
     output = "".join(lines)
     if rc != 0:
         raise AssertionError(f"dvc repro (exit {rc}) in {copy}:\n{output[-20000:]}")
-    ends = [t for _, t in starts[1:]] + [total]
+    ends = [t for _, t in starts[1:]] + ([total] if starts else [])
     stages = {name: round(end - start, 1) for (name, start), end in zip(starts, ends, strict=True)}
     return {"output": output, "stages": stages, "seconds": round(total, 1)}
 

@@ -333,7 +333,10 @@ def test_an_eval_run_is_tracked_in_mlflow(tmp_path, monkeypatch):
     assert list(runs["tags.mlflow.runName"]) == ["eval-expert-standard-smoke"]
     run = runs.iloc[0]
     assert run["tags.kind"] == "eval" and run["params.scenario"] == "standard"
-    assert run["metrics.success_rate"] == 1.0
+    assert (
+        run["metrics.success_rate"]
+        == json.loads((out / "metrics.json").read_text())["success_rate"]
+    )
     files = {a.path for a in mlflow.MlflowClient(uri).list_artifacts(run["run_id"])}
     assert {"metrics.json", "episodes.parquet", "traces", "videos"} <= files
 

@@ -19,7 +19,7 @@ import yaml
 from bench.smoke_repro import repository_state, run, smoke_pipeline
 from pipeline.commands.eval import spread_cells
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.pipeline  # not in the default run: `make test-pipeline`
 
 ROOT = Path(__file__).resolve().parents[1]
 

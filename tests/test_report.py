@@ -9,6 +9,7 @@ designed outcome (success, MASD, jerk, divergence) set, so every column is the r
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -17,7 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from corract.config import compose_params
+from corract.config import EvalConfig, compose_params
 from corract.evaluate import EvalSpec, episode_row, summarize
 from corract.report import ReportInputError, build_report
 from corract.report.claims import (
@@ -191,7 +192,11 @@ def eval_dir(tmp_path_factory, model) -> Path:
 
 @pytest.fixture(scope="module")
 def smoke():
-    return compose_params("smoke")
+    """Smoke sizes with all seven scenarios (the smoke profile itself evaluates two)."""
+    p = compose_params("smoke")
+    return dataclasses.replace(
+        p, eval=dataclasses.replace(p.eval, scenarios=EvalConfig().scenarios)
+    )
 
 
 @pytest.fixture(scope="module")

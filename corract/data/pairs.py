@@ -13,6 +13,8 @@ PAIRS.zarr/
   meta/episode_ends (E,) int64
   stats/{qpos,action}_{mean,std}         float32, std clipped >= data.std_min (as ACT)
   stats/{qpos,action}_{min,max}          float32, per dim (Diffusion Policy's "limits")
+  stats/delta_{mean,std,min,max}         float32, of a_{t+j} - qpos_t over every chunk entry
+                                         (j < k, not padded): policies with `relative_dims`
   attrs: format, source_store, store_fingerprint, image sizes, correlation_camera, pair_gap,
          chunk_size, fps, cameras, joint_names, scenarios, std_min, ...
 ```
@@ -53,6 +55,7 @@ PAIRS_VERSION = 1
 STATS_KEYS = ("qpos_mean", "qpos_std", "action_mean", "action_std")
 # Added later: caches built before them lack these (load_stats then leaves them out).
 LIMIT_KEYS = ("qpos_min", "qpos_max", "action_min", "action_max")
+DELTA_KEYS = ("delta_mean", "delta_std", "delta_min", "delta_max")
 
 
 def pair_indices(episode_ends: np.ndarray, gap: int, chunk_size: int) -> dict[str, np.ndarray]:
@@ -95,6 +98,50 @@ def compute_stats(qpos: np.ndarray, action: np.ndarray, std_min: float) -> dict[
         out[f"{name}_min"] = x.min(axis=0).astype(np.float32)
         out[f"{name}_max"] = x.max(axis=0).astype(np.float32)
     return out
+
+
+def compute_delta_stats(
+    qpos: np.ndarray,
+    action: np.ndarray,
+    chunk_index: np.ndarray,
+    chunk_is_pad: np.ndarray,
+    std_min: float,
+    absolute: dict[str, np.ndarray],
+) -> dict[str, np.ndarray]:
+    """Statistics of the chunk actions relative to the sample's qpos, a_{t+j} - qpos_t (the
+    targets of a policy with `relative_dims`), over every non-padded entry of every chunk.
+
+    Dims of the action beyond the state's have no qpos to be relative to: their absolute
+    statistics (`absolute`, from `compute_stats`) stand in: no policy can make them relative.
+    """
+    qpos, action = np.asarray(qpos, np.float64), np.asarray(action, np.float64)
+    d = min(qpos.shape[1], action.shape[1])
+    valid = ~np.asarray(chunk_is_pad, bool)  # (N, k)
+    sums = np.zeros(action.shape[1])
+    sq = np.zeros(action.shape[1])
+    lo = np.full(action.shape[1], np.inf)
+    hi = np.full(action.shape[1], -np.inf)
+    count = 0
+    for start in range(0, len(qpos), 4096):  # (n, k, A) blocks keep the memory small
+        rows = slice(start, start + 4096)
+        x = action[chunk_index[rows]]  # (n, k, A)
+        x[..., :d] -= qpos[rows, None, :d]
+        x = x[valid[rows]]  # (m, A)
+        sums += x.sum(0)
+        sq += (x * x).sum(0)
+        lo, hi = np.minimum(lo, x.min(0, initial=np.inf)), np.maximum(hi, x.max(0, initial=-np.inf))
+        count += len(x)
+    mean = sums / count
+    std = np.sqrt(np.maximum(sq / count - mean**2, 0.0))
+    out = {
+        "delta_mean": mean,
+        "delta_std": np.clip(std, std_min, None),
+        "delta_min": lo,
+        "delta_max": hi,
+    }
+    for key, name in zip(DELTA_KEYS, ("mean", "std", "min", "max"), strict=True):
+        out[key][d:] = absolute[f"action_{name}"][d:]
+    return {k: v.astype(np.float32) for k, v in out.items()}
 
 
 def resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
@@ -167,6 +214,9 @@ def build_pairs(
     qpos = src["data/qpos"][:]
     action = src["data/action"][:]
     stats = compute_stats(qpos, action, cfg.std_min)
+    stats |= compute_delta_stats(
+        qpos, action, idx["chunk_index"], idx["chunk_is_pad"], cfg.std_min, stats
+    )
     h, w = cfg.image_height, cfg.image_width
 
     out = Path(out)
@@ -225,11 +275,12 @@ def open_pairs(path: str | os.PathLike) -> zarr.Group:
 
 def load_stats(pairs_path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Normalisation statistics stored with a pair cache (float32): qpos/action mean and std, and
-    min and max where the cache has them.
+    min, max and the delta statistics where the cache has them.
 
-    A cache built before min/max were stored has only mean and std: it still loads (ACT and
-    corract need nothing else); Diffusion Policy then refuses it with an error saying to rebuild it
-    (`corract data pairs`). A cache without mean or std is not a pair cache: a clear error.
+    A cache built before min/max (or the delta statistics) were stored has only mean and std: it
+    still loads (absolute ACT and corract need nothing else); Diffusion Policy, or a policy with
+    `relative_dims`, then refuses it with an error saying to rebuild it (`corract data pairs`).
+    A cache without mean or std is not a pair cache: a clear error.
     """
     group = open_pairs(pairs_path)
     missing = [key for key in STATS_KEYS if f"stats/{key}" not in group]
@@ -237,5 +288,5 @@ def load_stats(pairs_path: str | os.PathLike) -> dict[str, np.ndarray]:
         raise StoreFormatError(
             f"{pairs_path}: stats: missing {missing}; rebuild it with `corract data pairs`"
         )
-    keys = STATS_KEYS + tuple(k for k in LIMIT_KEYS if f"stats/{k}" in group)
+    keys = STATS_KEYS + tuple(k for k in LIMIT_KEYS + DELTA_KEYS if f"stats/{k}" in group)
     return {key: group[f"stats/{key}"][:] for key in keys}

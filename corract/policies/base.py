@@ -4,6 +4,12 @@ Batches (training) and observations (inference) are dicts of RAW values (see the
 `qpos` (B, D), `prev_qpos` (B, D), `images` {cam: uint8 (B, 3, H, W)}, `prev_images` {cam: ...}
 for `policy.prev_cameras`, and for training `action` (B, k, D), `action_is_pad` bool (B, k).
 Policies normalise qpos/action with mean/std buffers and images /255 then with ImageNet mean/std.
+
+Relative actions (`config.relative_dims`): for those dims the network predicts a_{t+j} - qpos_t,
+normalised by the pair cache's `delta_*` statistics, and `predict_action_chunk` adds qpos_t back,
+so every caller still sees absolute targets. Over a 2-s chunk the offsets spread 2-7x less than
+the absolute joint targets (the cpu profile's demonstrations), so one normalised unit of error is
+that much less in radians.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from corract.policies.aggregation import TemporalAggregator
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 STAT_KEYS = ("qpos_mean", "qpos_std", "action_mean", "action_std")
+DELTA_STAT_KEYS = ("delta_mean", "delta_std")
 
 
 @dataclass(frozen=True)
@@ -90,6 +97,29 @@ def _stat(stats: dict[str, Any] | None, key: str, dim: int, default: float) -> T
     return t
 
 
+def relative_dims(config: Any, features: PolicyFeatures) -> tuple[int, ...]:
+    """`config.relative_dims`, checked: distinct action dims that the state also has."""
+    dims = tuple(int(d) for d in getattr(config, "relative_dims", ()) or ())
+    top = min(features.action_dim, features.state_dim)
+    if len(set(dims)) != len(dims) or any(not 0 <= d < top for d in dims):
+        raise ValueError(
+            f"relative_dims: expected distinct dims in [0, {top}) (each an action dim with a "
+            f"matching qpos dim), got {list(dims)}"
+        )
+    return dims
+
+
+def need_delta_stats(stats: dict[str, Any] | None, keys: tuple[str, ...]) -> None:
+    """A policy with relative_dims normalises by the pair cache's delta statistics."""
+    missing = [k for k in keys if stats is not None and k not in stats]
+    if missing:
+        raise ValueError(
+            f"stats: missing {missing}: a policy with relative_dims needs the statistics of "
+            "a_{t+j} - qpos_t, which pair caches built before them lack: rebuild the cache with "
+            "`corract data pairs`"
+        )
+
+
 class Policy(nn.Module):
     """Base class: normalisation buffers, inference bookkeeping, optimiser groups.
 
@@ -115,6 +145,14 @@ class Policy(nn.Module):
         self.register_buffer("qpos_std", _stat(stats, "qpos_std", f.state_dim, 1.0))
         self.register_buffer("action_mean", _stat(stats, "action_mean", f.action_dim, 0.0))
         self.register_buffer("action_std", _stat(stats, "action_std", f.action_dim, 1.0))
+        self.relative_dims = relative_dims(config, f)
+        mask = torch.zeros(f.action_dim)
+        mask[list(self.relative_dims)] = 1.0
+        self.register_buffer("relative_mask", mask, persistent=False)  # (D,) 1 where relative
+        if self.relative_dims:
+            need_delta_stats(stats, DELTA_STAT_KEYS)
+            self.register_buffer("delta_mean", _stat(stats, "delta_mean", f.action_dim, 0.0))
+            self.register_buffer("delta_std", _stat(stats, "delta_std", f.action_dim, 1.0))
         self.register_buffer(
             "img_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False
         )
@@ -136,16 +174,41 @@ class Policy(nn.Module):
 
     # ----- normalisation -------------------------------------------------------------------
     def stats(self) -> dict[str, list[float]]:
-        return {k: getattr(self, k).tolist() for k in STAT_KEYS}
+        keys = STAT_KEYS + (DELTA_STAT_KEYS if self.relative_dims else ())
+        return {k: getattr(self, k).tolist() for k in keys}
 
     def norm_qpos(self, q: Tensor) -> Tensor:
         return (q - self.qpos_mean) / self.qpos_std
 
-    def norm_action(self, a: Tensor) -> Tensor:
-        return (a - self.action_mean) / self.action_std
+    def mixed(self, absolute: str, delta: str) -> Tensor:
+        """A (D,) statistic: the `delta` buffer on the relative dims, `absolute` elsewhere."""
+        if not self.relative_dims:
+            return self.get_buffer(absolute)
+        m = self.relative_mask
+        return m * self.get_buffer(delta) + (1 - m) * self.get_buffer(absolute)
 
-    def unnorm_action(self, a: Tensor) -> Tensor:
-        return a * self.action_std + self.action_mean
+    def action_offset(self, qpos: Tensor | None) -> Tensor | float:
+        """What the network's actions are relative to: qpos_t on `relative_dims`, (B, 1, D)."""
+        if not self.relative_dims:
+            return 0.0
+        if qpos is None:
+            raise ValueError(f"policy {self.name}: relative_dims need the qpos of the sample")
+        off = torch.zeros(
+            qpos.shape[0], 1, self.features.action_dim, dtype=qpos.dtype, device=qpos.device
+        )
+        dims = list(self.relative_dims)
+        off[:, 0, dims] = qpos[:, dims]
+        return off
+
+    def norm_action(self, a: Tensor, qpos: Tensor | None = None) -> Tensor:
+        """Absolute actions (B, k, D) -> the network's targets (relative where configured)."""
+        mean, std = self.mixed("action_mean", "delta_mean"), self.mixed("action_std", "delta_std")
+        return (a - self.action_offset(qpos) - mean) / std
+
+    def unnorm_action(self, a: Tensor, qpos: Tensor | None = None) -> Tensor:
+        """The network's outputs (B, k, D) -> absolute actions."""
+        mean, std = self.mixed("action_mean", "delta_mean"), self.mixed("action_std", "delta_std")
+        return a * std + mean + self.action_offset(qpos)
 
     def norm_image(self, img: Tensor) -> Tensor:
         """uint8 (B, 3, H, W) -> float, /255 then ImageNet mean/std."""

@@ -11,7 +11,7 @@ import pytest
 from corract.config import DataConfig
 from corract.data import load_stats
 from corract.data.ingest import ingest, open_store
-from corract.data.pairs import PAIRS_FORMAT, build_pairs, open_pairs, pair_indices
+from corract.data.pairs import DELTA_KEYS, PAIRS_FORMAT, build_pairs, open_pairs, pair_indices
 
 
 def test_pair_indices_pad_both_episode_ends() -> None:
@@ -47,6 +47,7 @@ def test_cache_contents(episodes: list[Path], tmp_path: Path) -> None:
     stats = load_stats(tmp_path / "p.zarr")
     assert sorted(stats) == [
         "action_max", "action_mean", "action_min", "action_std",
+        "delta_max", "delta_mean", "delta_min", "delta_std",
         "qpos_max", "qpos_mean", "qpos_min", "qpos_std",
     ]  # fmt: skip
     np.testing.assert_allclose(stats["qpos_mean"], qpos.mean(0), rtol=1e-5, atol=1e-6)
@@ -60,6 +61,23 @@ def test_cache_contents(episodes: list[Path], tmp_path: Path) -> None:
     assert attrs["correlation_camera"] == "global_front" and attrs["pair_gap"] == 1
     assert attrs["source_image_shapes"]["hand_eye"] == [32, 40]
     assert attrs["scenarios"] == store.attrs["scenarios"] and attrs["fps"] == 10.0
+
+
+def test_delta_stats_are_those_of_the_chunk_offsets(episodes: list[Path], tmp_path: Path) -> None:
+    """stats/delta_*: a_{t+j} - qpos_t over every non-padded chunk entry, brute force."""
+    store_path = ingest([episodes[0].parent], tmp_path / "s.zarr", progress=False)
+    cfg = DataConfig(image_height=16, image_width=20, chunk_size=5, std_min=1e-6)
+    cache = open_pairs(build_pairs(store_path, tmp_path / "p.zarr", cfg, progress=False))
+    stats = load_stats(tmp_path / "p.zarr")
+    qpos, action = cache["qpos"][:].astype(np.float64), cache["action"][:].astype(np.float64)
+    chunk, pad = cache["chunk_index"][:], cache["chunk_is_pad"][:]
+    offsets = np.array(
+        [action[chunk[t, j]] - qpos[t] for t in range(len(qpos)) for j in range(5) if not pad[t, j]]
+    )
+    assert len(offsets) < 5 * len(qpos)  # padded entries (past an episode's end) are left out
+    for key, fn in (("mean", np.mean), ("std", np.std), ("min", np.min), ("max", np.max)):
+        np.testing.assert_allclose(stats[f"delta_{key}"], fn(offsets, axis=0), atol=1e-5)
+    assert (stats["delta_std"] < stats["action_std"]).any()
 
 
 def test_std_clip_on_constant_joint(episodes: list[Path], tmp_path: Path) -> None:
@@ -88,7 +106,7 @@ def test_load_stats_reads_a_cache_without_limits(episodes: list[Path], tmp_path:
     store_path = ingest([episodes[0].parent], tmp_path / "s.zarr", progress=False)
     cfg = DataConfig(image_height=16, image_width=20, chunk_size=5)
     pairs = build_pairs(store_path, tmp_path / "p.zarr", cfg, progress=False)
-    for key in ("qpos_min", "qpos_max", "action_min", "action_max"):
+    for key in ("qpos_min", "qpos_max", "action_min", "action_max", *DELTA_KEYS):
         shutil.rmtree(pairs / "stats" / key)
     assert sorted(load_stats(pairs)) == ["action_mean", "action_std", "qpos_mean", "qpos_std"]
     shutil.rmtree(pairs / "stats" / "qpos_std")

@@ -43,6 +43,10 @@ class ACTConfig:
     # for every camera, as ACT's code runs backbones[0]; all frames then go through it as one
     # batch (the cpu profile: a third of the backbone weights, and faster at batch 1).
     shared_backbone: bool = False
+    # Action dims predicted relative to the same dim of the current qpos (a_{t+j} - qpos_t, with
+    # the pair cache's delta statistics); the rest absolute. () (ACT's and diffusion_policy's
+    # code): all absolute. See corract/policies/base.py.
+    relative_dims: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if self.d_model < 1 or self.dim_feedforward < 1:

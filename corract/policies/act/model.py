@@ -148,7 +148,7 @@ class ACTPolicy(Policy):
     def compute_loss(self, batch: dict[str, Any]) -> dict[str, Tensor]:
         action = batch["action"][:, : self.features.chunk_size]
         is_pad = batch["action_is_pad"][:, : self.features.chunk_size].bool()
-        action_n = self.norm_action(action)
+        action_n = self.norm_action(action, batch["qpos"])
         mu, logvar = self.encode_latent(self.norm_qpos(batch["qpos"]), action_n, is_pad)
         z = mu + torch.randn_like(mu) * (0.5 * logvar).exp()  # reparameterisation
         pred = self.decode(batch, z)  # (B, k, D)
@@ -162,4 +162,4 @@ class ACTPolicy(Policy):
     def predict_action_chunk(self, obs: dict[str, Any]) -> Tensor:
         b = obs["qpos"].shape[0]
         z = torch.zeros(b, self.config.latent_dim, device=obs["qpos"].device)  # z = 0 at inference
-        return self.unnorm_action(self.decode(obs, z))  # (B, k, D)
+        return self.unnorm_action(self.decode(obs, z), obs["qpos"])  # (B, k, D)

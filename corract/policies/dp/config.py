@@ -51,6 +51,10 @@ class DPConfig:
     # diffusion_policy leaves dims with a range below 1e-4 unscaled; 0.02 is ACT's std floor
     # (data.std_min, 0.01) as a half-range, in joint units (rad).
     limits_min_range: float = 0.02
+    # Action dims predicted relative to the same dim of the current qpos (a_{t+j} - qpos_t, with
+    # the pair cache's delta statistics); the rest absolute. () (ACT's and diffusion_policy's
+    # code): all absolute. See corract/policies/base.py.
+    relative_dims: tuple[int, ...] = ()
     # noise scheduler (own implementation, corract/nn/schedulers.py)
     num_train_timesteps: int = 100
     num_inference_steps: int = 100

@@ -30,7 +30,7 @@ from corract.config import InferenceConfig
 from corract.nn.resnet import ResNetBackbone
 from corract.nn.schedulers import NoiseScheduler
 from corract.nn.unet1d import ConditionalUnet1D
-from corract.policies.base import STAT_KEYS, Policy, PolicyFeatures, _stat
+from corract.policies.base import Policy, PolicyFeatures, _stat, need_delta_stats
 from corract.policies.dp.config import DP_RECIPE, DPConfig
 from corract.policies.registry import register_policy
 
@@ -163,6 +163,10 @@ class DiffusionPolicy(Policy):
             self.register_buffer("qpos_max", _limit(stats, "qpos_max", f.state_dim, 1.0))
             self.register_buffer("action_min", _limit(stats, "action_min", f.action_dim, -1.0))
             self.register_buffer("action_max", _limit(stats, "action_max", f.action_dim, 1.0))
+            if self.relative_dims:
+                need_delta_stats(stats, ("delta_min", "delta_max"))
+                self.register_buffer("delta_min", _stat(stats, "delta_min", f.action_dim, -1.0))
+                self.register_buffer("delta_max", _stat(stats, "delta_max", f.action_dim, 1.0))
             bad = [
                 k
                 for k in ("qpos", "action")
@@ -194,11 +198,17 @@ class DiffusionPolicy(Policy):
 
     # ----- normalisation: limits ([min, max] -> [-1, 1]) or the base class's mean/std --------
     def stats(self) -> dict[str, list[float]]:
-        keys = STAT_KEYS + (LIMIT_KEYS if self.limits else ())
-        return {k: self.get_buffer(k).tolist() for k in keys}
+        out = super().stats()
+        if self.limits:
+            keys = LIMIT_KEYS + (("delta_min", "delta_max") if self.relative_dims else ())
+            out |= {k: self.get_buffer(k).tolist() for k in keys}
+        return out
 
     def _affine(self, key: str) -> tuple[Tensor, Tensor]:
-        lo, hi = self.get_buffer(f"{key}_min"), self.get_buffer(f"{key}_max")
+        if key == "action":  # the delta range on relative dims
+            lo, hi = self.mixed("action_min", "delta_min"), self.mixed("action_max", "delta_max")
+        else:
+            lo, hi = self.get_buffer(f"{key}_min"), self.get_buffer(f"{key}_max")
         return limits_affine(lo, hi, self.config.limits_min_range)
 
     def norm_qpos(self, q: Tensor) -> Tensor:
@@ -207,17 +217,17 @@ class DiffusionPolicy(Policy):
         centre, half = self._affine("qpos")
         return (q - centre) / half
 
-    def norm_action(self, a: Tensor) -> Tensor:
+    def norm_action(self, a: Tensor, qpos: Tensor | None = None) -> Tensor:
         if not self.limits:
-            return super().norm_action(a)
+            return super().norm_action(a, qpos)
         centre, half = self._affine("action")
-        return (a - centre) / half
+        return (a - self.action_offset(qpos) - centre) / half
 
-    def unnorm_action(self, a: Tensor) -> Tensor:
+    def unnorm_action(self, a: Tensor, qpos: Tensor | None = None) -> Tensor:
         if not self.limits:
-            return super().unnorm_action(a)
+            return super().unnorm_action(a, qpos)
         centre, half = self._affine("action")
-        return a * half + centre
+        return a * half + centre + self.action_offset(qpos)
 
     @property
     def prev_cameras(self) -> tuple[str, ...]:
@@ -253,7 +263,7 @@ class DiffusionPolicy(Policy):
 
     def compute_loss(self, batch: dict[str, Any]) -> dict[str, Tensor]:
         hz = self.config.horizon
-        x0 = self.norm_action(batch["action"][:, :hz])  # (B, Hz, D)
+        x0 = self.norm_action(batch["action"][:, :hz], batch["qpos"])  # (B, Hz, D)
         valid = (~batch["action_is_pad"][:, :hz].bool()).unsqueeze(-1).to(x0.dtype)  # (B, Hz, 1)
         cond = self._cond(self.model, batch)
         noise = torch.randn_like(x0)
@@ -272,7 +282,7 @@ class DiffusionPolicy(Policy):
         for t in self.scheduler.timesteps.tolist():
             ts = torch.full((b,), t, device=cond.device, dtype=torch.long)
             x = self.scheduler.step(net.unet(x, ts, cond), t, x)
-        return self.unnorm_action(x)
+        return self.unnorm_action(x, obs["qpos"])
 
     def ema_decay(self, step: int) -> float:
         c = self.config

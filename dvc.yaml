@@ -29,6 +29,7 @@ stages:
       - sim
       - corract/__init__.py
       - corract/config.py
+      - corract/compose.py
       - corract/schema.py
       - corract/spacecraft.py
       - corract/data/__init__.py
@@ -47,6 +48,7 @@ stages:
       - data.train_scenario
       - data.episodes
       - data.keep_failed
+      - data.record_noise
       - seed
     outs:
       - data/episodes
@@ -56,6 +58,7 @@ stages:
       - data/episodes
       - corract/__init__.py
       - corract/config.py
+      - corract/compose.py
       - corract/schema.py
       - corract/spacecraft.py
       - corract/data/__init__.py
@@ -78,6 +81,7 @@ stages:
       - data/episodes.zarr
       - corract/__init__.py
       - corract/config.py
+      - corract/compose.py
       - corract/schema.py
       - corract/spacecraft.py
       - corract/data/__init__.py
@@ -113,6 +117,7 @@ stages:
       - data/pairs.zarr
       - corract/__init__.py
       - corract/config.py
+      - corract/compose.py
       - corract/schema.py
       - corract/spacecraft.py
       - corract/callbacks.py
@@ -172,6 +177,7 @@ stages:
       - bench/latency.py
       - corract/__init__.py
       - corract/config.py
+      - corract/compose.py
       - corract/schema.py
       - corract/spacecraft.py
       - corract/torchio.py
@@ -204,6 +210,7 @@ stages:
     deps:
       - corract/__init__.py
       - corract/config.py
+      - corract/compose.py
       - corract/schema.py
       - corract/spacecraft.py
       - corract/data/__init__.py
@@ -239,6 +246,7 @@ stages:
       - results/bench/latency_${profile}.json
       - corract/__init__.py
       - corract/config.py
+      - corract/compose.py
       - corract/schema.py
       - corract/spacecraft.py
       - corract/evaluate.py

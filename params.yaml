@@ -42,6 +42,9 @@ data:
   episodes: 50
   workers: 2
   keep_failed: false
+  record_noise:
+    std: 0.0
+    tau: 2.0
   image_height: 48
   image_width: 64
   correlation_camera: global_front
@@ -70,6 +73,7 @@ policy:
     shared_backbone: true
     pre_norm: false
     query_pos: fixed
+    relative_dims: []
   corract:
     d_model: 128
     dim_feedforward: 512
@@ -86,6 +90,7 @@ policy:
     shared_backbone: true
     pre_norm: false
     query_pos: fixed
+    relative_dims: []
     n_cost_latents: 2
     n_cost_blocks: 3
     cost_scale: true
@@ -110,6 +115,7 @@ policy:
     crop_ratio: 0.9
     normalization: limits
     limits_min_range: 0.02
+    relative_dims: []
     num_train_timesteps: 100
     num_inference_steps: 10
     scheduler: ddim

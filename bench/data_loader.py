@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 
-from corract.config import params_from_cli
+from corract.compose import params_from_cli
 from corract.data.atomic import write_json
 from corract.data.dataset import PairsDataModule
 from corract.data.ingest import ingest

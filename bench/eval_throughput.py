@@ -25,7 +25,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from corract.config import params_from_cli
+from corract.compose import params_from_cli
 from corract.data.atomic import atomic_file
 from corract.evaluate import EvalSpec, evaluate
 from corract.policies import make_policy

@@ -37,7 +37,7 @@ import torch
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from corract.config import params_from_cli  # noqa: E402
+from corract.compose import params_from_cli  # noqa: E402
 from corract.data.atomic import write_json  # noqa: E402
 from corract.policies import make_policy  # noqa: E402
 from corract.policies.summary import dummy_observation, features_from_params  # noqa: E402

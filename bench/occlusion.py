@@ -34,7 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import sim
-from corract.config import params_from_cli
+from corract.compose import params_from_cli
 from corract.data.atomic import write_json
 from sim.expert import ScriptedExpert
 from sim.scenarios.occlusion import HAND_EYE_APPROACH_HIDDEN

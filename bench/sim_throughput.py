@@ -34,7 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import sim
-from corract.config import compose_params
+from corract.compose import compose_params
 from corract.data.atomic import write_json
 from sim.cameras import Cameras
 from sim.expert import ScriptedExpert

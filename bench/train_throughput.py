@@ -30,7 +30,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from corract.config import Params, cpu_has_bf16, params_from_cli
+from corract.compose import params_from_cli
+from corract.config import Params, cpu_has_bf16
 from corract.data.atomic import write_json
 from corract.train import (
     PolicyModule,

@@ -45,6 +45,10 @@ data:
   episodes: 50
   workers: 2
   keep_failed: false
+  # DART noise while recording: the arm executes the expert's joint targets plus a smooth
+  # perturbation (std rad per arm joint, low-pass time constant tau s); the stored actions stay
+  # the expert's, so the demonstrations show recoveries. std 0: none.
+  record_noise: {std: 0.0, tau: 2.0}
   image_height: 96
   image_width: 128
   correlation_camera: global_front
@@ -76,6 +80,9 @@ policy:
     shared_backbone: false  # true: one ResNet-18 for the three cameras (as ACT's code)
     pre_norm: false  # ACT uses post-norm layers
     query_pos: fixed
+    # action dims predicted as offsets from the current qpos (a_{t+j} - qpos_t); []: absolute,
+    # as ACT's and diffusion_policy's code
+    relative_dims: []
   corract:
     <<: *act_paper
     n_cost_latents: 2
@@ -99,6 +106,7 @@ policy:
     crop_ratio: 0.9  # random crop at training, centre crop at inference (CropRandomizer)
     normalization: limits  # qpos/action [min, max] -> [-1, 1]; clip_sample clips there
     limits_min_range: 0.02  # floor on max - min (a constant dim maps to 0)
+    relative_dims: []  # as policy.act.relative_dims
     num_train_timesteps: 100
     num_inference_steps: 100
     scheduler: ddpm

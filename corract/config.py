@@ -1,15 +1,9 @@
-"""params.yaml -> typed, validated dataclasses; conf/ -> params.yaml (Hydra composition).
+"""params.yaml -> typed, validated dataclasses (conf/ -> params.yaml is corract/compose.py).
 
-One composition rule, DVC's: `conf/config.yaml` holds the defaults and a defaults list that picks
-a profile, `conf/profile/<name>.yaml` holds that profile's overrides, and Hydra composes them
-(`hydra.compose` under `initialize_config_dir`, then `OmegaConf.resolve`), a `key=value` override
-applying last. `dvc exp run -S ...` does exactly this (hydra is enabled in .dvc/config) and writes
-the result to params.yaml; `corract params use PROFILE` does the same here (`write_params`).
-
-- `load_params(path)` reads such a resolved file (default: params.yaml in the current working
+- `load_params(path)` reads a resolved params file (default: params.yaml in the current working
   directory): no profile merging, no environment variable.
-- `compose_params(profile, overrides)` composes conf/ (default: ./conf) in memory, for tests and
-  `--profile` options.
+- `corract.compose.compose_params(profile, overrides)` composes conf/ (Hydra, as DVC does) in
+  memory, for tests and `--profile` options.
 
 Both build the sections below; every unknown key or bad value is a `ConfigError` naming the file
 and the dotted key. Every path (params file, conf/, the `paths:` section) resolves against the
@@ -35,9 +29,20 @@ from sim.config import SimConfig
 # of the workspace reads and writes its own files).
 DEFAULT_PARAMS = Path("params.yaml")
 DEFAULT_CONF = Path("conf")
-CONFIG_NAME = "config"  # conf/config.yaml (DVC's default hydra.config_name)
-PROFILE_GROUP = "profile"  # conf/profile/<name>.yaml
 _PROFILE_NAME = re.compile(r"[A-Za-z0-9_-]+")
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """DART noise while recording (corract/data/record.py, `JointNoise`): a smooth perturbation of
+    the executed joint targets; the stored actions stay the expert's."""
+
+    std: float = 0.0  # rad, stationary std per arm joint; 0: no noise (plain demonstrations)
+    tau: float = 2.0  # s, time constant of its two low-pass filters (accelerations ~ std / tau^2)
+
+    def __post_init__(self) -> None:
+        if not (self.std >= 0.0 and self.tau > 0.0):
+            raise ValueError(f"record_noise: expected std >= 0 and tau > 0, got {self}")
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,7 @@ class DataConfig:
     episodes: int = 50
     workers: int = 2
     keep_failed: bool = False
+    record_noise: NoiseConfig = NoiseConfig()
     image_height: int = 96  # training resolution (frames are resized in the pairs stage)
     image_width: int = 128
     # camera names come from the episode store (any names: a real robot's `cam_high`, ...);
@@ -464,118 +470,3 @@ def load_params(path: str | os.PathLike | None = None) -> Params:
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from None
     return resolve(raw, source=str(path))
-
-
-def available_profiles(conf_dir: str | os.PathLike | None = None) -> list[str]:
-    """The profiles conf/ offers: the names of conf/profile/*.yaml."""
-    folder = Path(conf_dir if conf_dir is not None else DEFAULT_CONF) / PROFILE_GROUP
-    return sorted(p.stem for p in folder.glob("*.yaml"))
-
-
-def _overrides(profile: str | None, overrides: tuple[str, ...] | list[str]) -> list[str]:
-    out = [] if profile is None else [f"{PROFILE_GROUP}={profile}"]
-    return [*out, *overrides]
-
-
-def compose_config(
-    profile: str | None = None,
-    overrides: tuple[str, ...] | list[str] = (),
-    conf_dir: str | os.PathLike | None = None,
-) -> Any:
-    """The OmegaConf config Hydra composes from conf/, resolved, exactly as DVC composes it.
-
-    `profile` picks conf/profile/<profile>.yaml (None: the defaults list's choice); `overrides`
-    are Hydra overrides (`train.epochs=5`, `profile=smoke`), applied after the profile.
-    """
-    from hydra import compose, initialize_config_dir
-    from hydra.errors import HydraException
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
-
-    conf = Path(conf_dir if conf_dir is not None else DEFAULT_CONF)
-    if not (conf / f"{CONFIG_NAME}.yaml").is_file():
-        raise ConfigError(f"{conf / CONFIG_NAME}.yaml: config not found (the Hydra conf/ folder)")
-    if profile is not None and profile not in available_profiles(conf):
-        raise ConfigError(
-            f"{conf / PROFILE_GROUP}: no profile {profile!r}; available: {available_profiles(conf)}"
-        )
-    args = _overrides(profile, overrides)
-    try:
-        with initialize_config_dir(str(conf.resolve()), version_base=None):
-            cfg = compose(config_name=CONFIG_NAME, overrides=args)
-        OmegaConf.resolve(cfg)
-    except (HydraException, OmegaConfBaseException) as err:
-        where = f" with {args}" if args else ""
-        raise ConfigError(f"{conf}: composing {CONFIG_NAME}.yaml{where}: {err}") from None
-    return cfg
-
-
-def _compose(
-    profile: str | None, overrides: tuple[str, ...] | list[str], conf_dir: str | os.PathLike | None
-) -> tuple[Any, Params]:
-    from omegaconf import OmegaConf
-
-    cfg = compose_config(profile, overrides, conf_dir)
-    conf = Path(conf_dir if conf_dir is not None else DEFAULT_CONF)
-    args = _overrides(profile, overrides)
-    source = f"{conf / CONFIG_NAME}.yaml" + (f" [{' '.join(args)}]" if args else "")
-    return cfg, resolve(OmegaConf.to_container(cfg), source=source)
-
-
-def compose_params(
-    profile: str | None = None,
-    overrides: tuple[str, ...] | list[str] = (),
-    conf_dir: str | os.PathLike | None = None,
-) -> Params:
-    """`Params` composed from conf/ with `profile` and `overrides` (see `compose_config`)."""
-    return _compose(profile, overrides, conf_dir)[1]
-
-
-PARAMS_HEADER = """\
-# GENERATED: the composition of conf/ ({what}), fully resolved. Do not edit by hand: edit
-# conf/config.yaml or conf/profile/*.yaml, then recompose with `corract params use PROFILE
-# [--set key=value ...]`, or let DVC compose it: `dvc exp run -S profile=P -S key=value` (hydra
-# is enabled in .dvc/config; a `dvc exp run` rewrites this file without this header).
-"""
-
-
-def params_yaml_text(
-    profile: str | None = None,
-    overrides: tuple[str, ...] | list[str] = (),
-    conf_dir: str | os.PathLike | None = None,
-) -> tuple[str, Params]:
-    """The composed params.yaml (a header, then exactly what DVC writes) and its `Params`."""
-    from omegaconf import OmegaConf
-
-    cfg, params = _compose(profile, overrides, conf_dir)
-    what = " ".join([f"profile {params.profile}", *overrides])
-    return PARAMS_HEADER.format(what=what) + OmegaConf.to_yaml(cfg), params
-
-
-def write_params(
-    out: str | os.PathLike = DEFAULT_PARAMS,
-    profile: str | None = None,
-    overrides: tuple[str, ...] | list[str] = (),
-    conf_dir: str | os.PathLike | None = None,
-) -> Params:
-    """Compose conf/ and write the result to `out` atomically (validated first: a bad override
-    leaves `out` untouched). Returns the `Params` written."""
-    from corract.data.atomic import atomic_file
-
-    text, params = params_yaml_text(profile, overrides, conf_dir)
-    with atomic_file(out) as tmp:
-        tmp.write_text(text)
-    return dataclasses.replace(params, source=str(out))
-
-
-def params_from_cli(
-    params_file: str | os.PathLike | None = None, profile: str | None = None
-) -> Params:
-    """The commands' rule: `--profile P` composes ./conf with profile P (params.yaml unread);
-    otherwise `--params PATH` (default ./params.yaml) is read as it is."""
-    if profile is not None and params_file is not None:
-        raise ConfigError("give --params PATH or --profile NAME, not both")
-    if profile is not None:
-        _no_env_profile()
-        return compose_params(profile)
-    return load_params(params_file)

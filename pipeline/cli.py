@@ -47,7 +47,7 @@ def _print_params(params_file, profile, overrides) -> None:
     import dataclasses
     import json
 
-    from corract.config import compose_params, params_from_cli
+    from corract.compose import compose_params, params_from_cli
     from corract.schema import ConfigError
 
     if overrides:
@@ -92,7 +92,7 @@ def params_use(
 ) -> None:
     """Compose conf/ with PROFILE (and --set overrides) and write the resolved params.yaml
     atomically: the same composition `dvc exp run -S profile=PROFILE -S KEY=VALUE` does."""
-    from corract.config import write_params
+    from corract.compose import write_params
 
     p = write_params(out, profile, overrides, conf)
     extra = f" with {' '.join(overrides)}" if overrides else ""

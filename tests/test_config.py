@@ -11,17 +11,8 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from corract.config import (
-    DEFAULT_CONF,
-    DEFAULT_PARAMS,
-    Params,
-    available_profiles,
-    compose_params,
-    load_params,
-    params_yaml_text,
-    resolve,
-    write_params,
-)
+from corract.compose import available_profiles, compose_params, params_yaml_text, write_params
+from corract.config import DEFAULT_CONF, DEFAULT_PARAMS, Params, load_params, resolve
 from corract.schema import ConfigError, build
 
 PROFILES = available_profiles()
@@ -102,7 +93,7 @@ def test_conf_lists_every_schema_key(profile: str) -> None:
     (Hydra refuses a key it does not have) and DVC sees every value a stage reads."""
     from omegaconf import OmegaConf
 
-    from corract.config import compose_config
+    from corract.compose import compose_config
 
     raw = OmegaConf.to_container(compose_config(profile))
     params = compose_params(profile)

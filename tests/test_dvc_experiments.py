@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from corract.config import write_params
+from corract.compose import write_params
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,7 +11,7 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from corract.config import compose_params, write_params
+from corract.compose import compose_params, write_params
 from corract.data.pairs import pair_indices
 from corract.policies import make_policy
 from corract.policies.io import save_policy

@@ -18,7 +18,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from corract.config import EvalConfig, compose_params
+from corract.compose import compose_params
+from corract.config import EvalConfig
 from corract.evaluate import EvalSpec, episode_row, summarize
 from corract.report import ReportInputError, build_report
 from corract.report.claims import (

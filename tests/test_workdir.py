@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from corract.config import write_params
+from corract.compose import write_params
 from pipeline.cli import app
 
 runner = CliRunner()

@@ -5,10 +5,20 @@ Determinism: episode i (0-based attempt number) always runs with seed `seed + i`
 episode is dropped (unless keep_failed) and leaves a gap in the numbering, so a file's name always
 tells its seed; `record_summary.json` lists every attempt (seed, success, kept). The folder is
 built under a temporary name and renamed into place when every episode is done.
+
+Noise injection (DART, Laskey et al. 2017; `data.record_noise`): the arm executes the expert's
+joint targets plus a smooth random perturbation (`JointNoise`: low-pass filtered white noise per
+arm joint, stationary std `noise.std` rad, time constant `noise.tau` s, from the episode seed),
+while the file stores the expert's clean targets as the actions. The expert re-plans from the
+target's state, never from the arm's, so its clean target at a perturbed state is the way back: the
+demonstrations then show how to recover from the small errors a learned policy makes, which plain
+demonstrations never visit. The perturbation stops growing once the target is grasped and decays
+over `tau`, so the hold and the stop are undisturbed. The gripper is never perturbed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import multiprocessing as mp
@@ -21,6 +31,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from corract.config import NoiseConfig
 from corract.data.atomic import atomic_dir
 from corract.data.episode import episode_name, write_episode
 from sim.config import JOINT_NAMES, SimConfig
@@ -38,13 +49,50 @@ class EpisodeTask:
     config: SimConfig
     folder: str
     keep_failed: bool
+    noise: NoiseConfig
 
 
-def run_expert_episode(scenario: str, seed: int, config: SimConfig) -> dict[str, Any]:
+class JointNoise:
+    """Smooth random perturbation of the arm's joint targets (DART), per episode seed.
+
+    White noise through two cascaded first-order low-pass filters with time constant `tau`
+    (a critically damped second-order process), scaled to the stationary std `std`. One filter
+    (an Ornstein-Uhlenbeck process) is not enough: its increments grow like sqrt(dt), so at 10 Hz
+    its second differences alone exceed the MASD limits, and every perturbed demonstration would
+    fail the strict criterion. The cascade's mean |second difference| / dt^2 is about
+    2 std (dt / tau)^1.5 / dt^2 (0.03 rad/s^2 at std 0.01 rad, tau 2 s, 10 Hz).
+    """
+
+    def __init__(self, noise: NoiseConfig, dims: int, dt: float, seed: int) -> None:
+        self.dims = dims
+        a = float(np.exp(-dt / noise.tau))
+        self.a = a
+        # impulse response (1 - a)^2 (n + 1) a^n: sum of squares (1-a)^4 (1+a^2) / (1-a^2)^3
+        gain = (1 - a) ** 4 * (1 + a * a) / (1 - a * a) ** 3
+        self.scale = noise.std / np.sqrt(gain)
+        self.rng = np.random.default_rng([seed, 0xDA27])  # independent of the expert's draws
+        self.first = np.zeros(dims)
+        self.value = np.zeros(dims)
+
+    def step(self, grow: bool) -> np.ndarray:
+        """The next perturbation (dims,): it starts at 0; once `grow` is False it only decays."""
+        fresh = self.rng.standard_normal(self.dims)  # drawn every step: the stream stays aligned
+        drive = self.scale * fresh if grow else np.zeros(self.dims)
+        self.first = self.a * self.first + (1 - self.a) * drive
+        self.value = self.a * self.value + (1 - self.a) * self.first
+        return self.value
+
+
+def run_expert_episode(
+    scenario: str, seed: int, config: SimConfig, noise: NoiseConfig | None = None
+) -> dict[str, Any]:
     """One expert episode in a fresh env: per-step observations and actions as arrays.
 
+    With `noise` (std > 0) the env executes the expert's joint targets plus `JointNoise`; the
+    returned actions are always the expert's own.
+
     Returns a dict with qpos/qvel/effort/action (T, D), images {cam: (T, H, W, 3)}, success,
-    relaxed_success and the scenario spec.
+    relaxed_success, the scenario spec and `perturbation` (T, joints), zero without noise.
     """
     import sim
     from sim.expert import ScriptedExpert
@@ -56,6 +104,9 @@ def run_expert_episode(scenario: str, seed: int, config: SimConfig) -> dict[str,
         expert.reset(obs, info, seed=seed)
         steps: dict[str, list[np.ndarray]] = {"qpos": [], "qvel": [], "effort": [], "action": []}
         frames: dict[str, list[np.ndarray]] = {cam: [] for cam in config.cameras}
+        arm = len(JOINT_NAMES) - 1  # the action is the arm's joints, then the gripper
+        jitter = JointNoise(noise, arm, config.control_dt, seed) if noise and noise.std else None
+        grasped, pushes = False, []
         while True:
             action = np.asarray(expert.act(obs, info), dtype=np.float32)
             for key in ("qpos", "qvel", "effort"):
@@ -63,7 +114,16 @@ def run_expert_episode(scenario: str, seed: int, config: SimConfig) -> dict[str,
             steps["action"].append(action)
             for cam in config.cameras:
                 frames[cam].append(np.asarray(obs["images"][cam], dtype=np.uint8))
-            obs, _, terminated, truncated, info = env.step(action)
+            executed = action
+            grasped = grasped or bool(info.get("grasped", False))
+            if jitter is not None:
+                push = jitter.step(grow=not grasped)
+                executed = action.copy()
+                executed[:arm] = np.clip(
+                    action[:arm] + push, env.action_space.low[:arm], env.action_space.high[:arm]
+                )
+                pushes.append(push.astype(np.float32))
+            obs, _, terminated, truncated, info = env.step(executed)
             if terminated or truncated:
                 break
         spec = env.unwrapped.scenario_spec()
@@ -74,13 +134,15 @@ def run_expert_episode(scenario: str, seed: int, config: SimConfig) -> dict[str,
     out["success"] = bool(info.get("is_success", False))
     out["relaxed_success"] = bool(info.get("relaxed_success", False))
     out["scenario"] = spec
+    n = len(out["action"])
+    out["perturbation"] = np.stack(pushes) if pushes else np.zeros((n, 0), np.float32)
     return out
 
 
 def _record_one(task: EpisodeTask) -> dict[str, Any]:
     """Worker body: run episode `task.index` and write its file when kept."""
     t0 = time.perf_counter()
-    ep = run_expert_episode(task.scenario, task.seed, task.config)
+    ep = run_expert_episode(task.scenario, task.seed, task.config, task.noise)
     kept = ep["success"] or task.keep_failed
     if kept:
         write_episode(
@@ -106,6 +168,9 @@ def _record_one(task: EpisodeTask) -> dict[str, Any]:
         "relaxed_success": ep["relaxed_success"],
         "frames": len(ep["action"]),
         "kept": kept,
+        "perturbation_rms": float(np.sqrt(np.mean(ep["perturbation"] ** 2)))
+        if ep["perturbation"].size
+        else 0.0,
         "seconds": time.perf_counter() - t0,
     }
 
@@ -120,6 +185,7 @@ def record(
     keep_failed: bool = False,
     progress: bool = True,
     episode_seconds: float | None = None,
+    noise: NoiseConfig | None = None,
 ) -> dict[str, Any]:
     """Record `episodes` expert attempts into the folder `out` (replaced atomically).
 
@@ -133,6 +199,7 @@ def record(
         keep_failed: keep episodes where the expert failed (dropped by default).
         progress: show a progress bar.
         episode_seconds: override of `config.episode_seconds` (smoke runs).
+        noise: DART noise on the executed joint targets (`data.record_noise`; none by default).
 
     Returns:
         The summary also written to `out/record_summary.json` (attempts, kept, dropped, per-episode
@@ -147,7 +214,9 @@ def record(
     rows: list[dict[str, Any]] = []
     with atomic_dir(out) as tmp:
         tasks = [
-            EpisodeTask(i, seed + i, scenario, config, str(tmp), keep_failed)
+            EpisodeTask(
+                i, seed + i, scenario, config, str(tmp), keep_failed, noise or NoiseConfig()
+            )
             for i in range(episodes)
         ]
         bar = tqdm(total=episodes, desc=f"record {scenario}", disable=not progress)
@@ -172,6 +241,7 @@ def record(
             "dropped": [r["index"] for r in rows if not r["kept"]],
             "frames": sum(r["frames"] for r in rows if r["kept"]),
             "keep_failed": keep_failed,
+            "noise": dataclasses.asdict(noise or NoiseConfig()),
             "episodes": [{k: v for k, v in r.items() if k != "seconds"} for r in rows],
         }
         (tmp / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")

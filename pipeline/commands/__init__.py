@@ -2,7 +2,7 @@
 
 Every command that reads parameters takes `--params PATH` (a resolved params file, default
 params.yaml in the current working directory) or `--profile NAME` (compose ./conf with that
-profile instead; `corract.config.params_from_cli`). Every path resolves against the working
+profile instead; `corract.compose.params_from_cli`). Every path resolves against the working
 directory.
 
 Errors, one way: a bad input raises `corract.schema.ConfigError` (or ValueError /

@@ -37,7 +37,7 @@ def record_cmd(
 ) -> None:
     """Run the scripted expert; one ACT-layout HDF5 file per kept episode (episode_{i:06d}.hdf5,
     i = attempt number, seed + i; dropped failures leave gaps, listed in record_summary.json)."""
-    from corract.config import params_from_cli
+    from corract.compose import params_from_cli
     from corract.data.record import record
 
     _setup_logging()
@@ -51,6 +51,7 @@ def record_cmd(
         workers=workers if workers is not None else p.data.workers,
         keep_failed=keep_failed if keep_failed is not None else p.data.keep_failed,
         episode_seconds=episode_seconds,
+        noise=p.data.record_noise,
     )
     typer.echo(
         f"recorded {summary['kept']} of {summary['attempts']} episodes "
@@ -90,7 +91,7 @@ def pairs_cmd(
     params_file: Path = params_option(),
 ) -> None:
     """Build the frame-pair cache (resized frames, pair and chunk indices, normalisation stats)."""
-    from corract.config import params_from_cli
+    from corract.compose import params_from_cli
     from corract.data.pairs import build_pairs
 
     _setup_logging()

@@ -298,7 +298,7 @@ def register(app: typer.Typer) -> None:
         address: str = typer.Option(None, help="a Dask scheduler or Ray cluster (with --runner)"),
     ) -> None:
         """Run closed-loop episodes of a policy and write rows, metrics, traces and videos."""
-        from corract.config import params_from_cli
+        from corract.compose import params_from_cli
 
         params = params_from_cli(params_file, profile)
         m = run_eval(

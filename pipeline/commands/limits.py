@@ -24,7 +24,7 @@ def register(app: typer.Typer) -> None:
         params_file: Path = params_option(),
     ) -> None:
         """Derive J1/J2 acceleration limits from a 300 kg base and 0.1 N m wheels."""
-        from corract.config import params_from_cli
+        from corract.compose import params_from_cli
         from corract.data.atomic import atomic_file
         from corract.spacecraft import PAPER_ALPHA_MAX, derive_limits
         from sim.geometry import ARM_URDF

@@ -26,7 +26,7 @@ def summary(
     seed: int = typer.Option(0, help="seed of the weights and the dummy input"),
 ) -> None:
     """Parameter count and measured shapes of one policy at one profile."""
-    from corract.config import params_from_cli
+    from corract.compose import params_from_cli
     from corract.policies.registry import registered_policies
     from corract.policies.summary import summarize_profile
 

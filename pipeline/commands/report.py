@@ -35,7 +35,7 @@ def register(app: typer.Typer) -> None:
         log: bool = typer.Option(True, "--log/--no-log", help="log the report as an MLflow run"),
     ) -> None:
         """Tables, figures and C1-C6 verdicts from the eval outputs, beside the paper's numbers."""
-        from corract.config import params_from_cli
+        from corract.compose import params_from_cli
         from corract.report import build_report
         from pipeline import tracking
 

@@ -86,7 +86,7 @@ def rollout(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     import sim
-    from corract.config import params_from_cli
+    from corract.compose import params_from_cli
     from sim.expert import ScriptedExpert
     from sim.rollout import run_rollouts, summarize, write_video
 

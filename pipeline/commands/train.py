@@ -38,7 +38,7 @@ def run(
     progress: bool = typer.Option(True, help="progress bar and model summary"),
 ) -> None:
     """Train one policy (Lightning), track it in MLflow and write its checkpoint and metrics."""
-    from corract.config import params_from_cli
+    from corract.compose import params_from_cli
     from corract.policies.registry import registered_policies
     from corract.schema import ConfigError
 
@@ -109,7 +109,7 @@ def init_tracking(
     params_file: Path = params_option(),
 ) -> None:
     """Create the MLflow database and experiment (once, before parallel training runs)."""
-    from corract.config import params_from_cli
+    from corract.compose import params_from_cli
     from pipeline import tracking
 
     params = params_from_cli(params_file, profile)

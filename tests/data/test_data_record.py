@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import corract.data.record as rec
-from corract.config import compose_params
+from corract.compose import compose_params
+from corract.config import NoiseConfig
 from corract.data import read_episode
 from corract.data.ingest import ingest, open_store
 
@@ -49,8 +50,8 @@ def test_failed_episodes_are_dropped_and_counted(tmp_path: Path, smoke_sim, monk
     number, so dropped episodes leave gaps; the summary lists them."""
     real = rec.run_expert_episode
 
-    def alternate(scenario, seed, config):
-        ep = real(scenario, seed, config)
+    def alternate(scenario, seed, config, noise=None):
+        ep = real(scenario, seed, config, noise)
         ep["success"] = seed % 2 == 0
         return ep
 
@@ -87,3 +88,34 @@ def test_all_failed_writes_nothing(tmp_path: Path, smoke_sim, monkeypatch) -> No
             progress=False,
         )
     assert list(tmp_path.iterdir()) == []
+
+
+def test_noise_moves_the_arm_but_the_labels_stay_the_experts(smoke_sim) -> None:
+    """DART: the executed targets are perturbed, the stored actions are the clean plan (the
+    expert re-plans from the target's state, which the arm does not touch in 3 s)."""
+    cfg = replace(smoke_sim, episode_seconds=3.0)
+    clean = rec.run_expert_episode("standard", 3, cfg)
+    noise = NoiseConfig(std=0.03, tau=0.5)
+    noisy = rec.run_expert_episode("standard", 3, cfg, noise)
+    again = rec.run_expert_episode("standard", 3, cfg, noise)
+    np.testing.assert_allclose(noisy["action"], clean["action"], atol=1e-6)
+    assert np.abs(noisy["qpos"][:, :6] - clean["qpos"][:, :6]).max() > 0.01
+    np.testing.assert_array_equal(noisy["qpos"], again["qpos"])  # deterministic
+    np.testing.assert_array_equal(noisy["perturbation"], again["perturbation"])  # seeded
+    assert noisy["perturbation"].shape == (len(noisy["action"]), 6)
+    assert clean["perturbation"].shape == (len(clean["action"]), 0)
+    assert np.abs(noisy["perturbation"][0]).max() < 0.03  # it starts at 0 and grows smoothly
+
+
+def test_joint_noise_is_smooth_scaled_and_decays_after_the_grasp() -> None:
+    noise = rec.JointNoise(NoiseConfig(std=0.01, tau=2.0), dims=6, dt=0.1, seed=0)
+    x = np.array([noise.step(grow=True) for _ in range(60000)])
+    assert np.std(x[2000:]) == pytest.approx(0.01, rel=0.1)
+    # smooth: second differences at 10 Hz stay far below the MASD limit J1 0.178 rad/s^2
+    masd = np.abs(np.diff(x, 2, axis=0)).mean() / 0.1**2
+    assert masd < 0.178 / 4
+    before = noise.value.copy()
+    after = np.array([noise.step(grow=False) for _ in range(120)])
+    assert np.abs(after[-1]).max() < 0.05 * np.abs(before).max()  # gone within 6 tau
+    with pytest.raises(ValueError, match="record_noise: expected std >= 0 and tau > 0"):
+        NoiseConfig(std=0.01, tau=0.0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from corract.config import compose_params
+from corract.compose import compose_params
 from corract.policies import PolicyFeatures
 
 

@@ -7,7 +7,8 @@ import math
 import pytest
 import torch
 
-from corract.config import InferenceConfig, compose_params
+from corract.compose import compose_params
+from corract.config import InferenceConfig
 from corract.policies import make_policy
 from corract.policies.aggregation import TemporalAggregator, aggregation_weights
 

@@ -10,7 +10,7 @@ import pytest
 import torch
 from torch import Tensor, nn
 
-from corract.config import compose_params
+from corract.compose import compose_params
 from corract.data.pairs import compute_stats
 from corract.policies import make_policy
 from corract.policies.dp.model import crop_images

@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 import torch
 
-from corract.config import compose_params
+from corract.compose import compose_params
 from corract.policies import load_policy, make_policy, save_policy
 from corract.policies.registry import registered_policies
 

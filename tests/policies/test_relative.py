@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from corract.config import compose_params
+from corract.compose import compose_params
 from corract.data.pairs import compute_delta_stats, compute_stats, pair_indices
 from corract.policies import load_policy, make_policy, save_policy
 from corract.policies.registry import registered_policies

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from corract.config import compose_params
+from corract.compose import compose_params
 from pipeline.cli import app
 from sim.config import CAMERA_NAMES
 from sim.rollout import side_by_side, write_video

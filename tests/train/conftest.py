@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from corract.config import Params, compose_params
+from corract.compose import compose_params
+from corract.config import Params
 from sim.config import CAMERA_NAMES, JOINT_NAMES
 
 EPISODES, FRAMES = 4, 10

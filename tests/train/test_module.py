@@ -223,7 +223,7 @@ def test_each_policy_optimizer_follows_its_recipe(name: str, profile: str, monke
     betas, eps, weight decay and the schedule."""
     from types import SimpleNamespace
 
-    from corract.config import compose_params
+    from corract.compose import compose_params
     from corract.policies import PolicyFeatures, make_policy
 
     params, smoke = compose_params(profile), compose_params("smoke")

@@ -24,7 +24,7 @@ EPOCHS, PLANNED = 3, 12
 _KILLED_RUN = """
 import dataclasses, os, sys
 import lightning as L
-from corract.config import compose_params
+from corract.compose import compose_params
 from corract.train import fit
 
 pairs, out, every, kill_at = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])

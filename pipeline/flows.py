@@ -244,7 +244,7 @@ _METRIC_KEY = re.compile(r"[^\w\-. /]")
 
 
 def _metric_items(metrics: dict[str, Any]) -> dict[str, float]:
-    from corract.sweep import _flat_numbers
+    from corract.sweep_summary import _flat_numbers
 
     items = {}
     for file, data in metrics.items():
@@ -401,7 +401,7 @@ def run_sweep(
 
 
 def sweep_runs(project: str | os.PathLike, sweep_id: str, source: str = "auto") -> Any:
-    """The runs of a sweep, in the layout `corract.sweep.sweep_summary` reads.
+    """The runs of a sweep, in the layout `corract.sweep_summary.sweep_summary` reads.
 
     source "manifest": the metrics files of every point (results/sweeps/<id>.json; a file with
     `policy` and `scenario` entries, as corract's evaluation metrics have, is one row of that
@@ -409,7 +409,7 @@ def sweep_runs(project: str | os.PathLike, sweep_id: str, source: str = "auto") 
     stages' runs, once they set `pipeline.tracking.sweep_tags`; not the sweep-point runs);
     "auto": the manifest if there is one.
     """
-    from corract.sweep import runs_frame
+    from corract.sweep_summary import runs_frame
 
     path = manifest_path(project, sweep_id)
     if source not in ("auto", "manifest", "mlflow"):

@@ -282,7 +282,7 @@ def sweep_tags(environ: Any = None) -> dict[str, str]:
     id) and CORRACT_SWEEP_POINT (JSON: {"id", "sweep", "exp", "overrides"}). Tags:
     `corract.sweep_id`, `corract.sweep_point` (the point's key), `corract.sweep_exp` (its DVC
     experiment) and `corract.sweep.<key>` per override (its value as JSON), the names
-    `corract.sweep.sweep_summary` groups by.
+    `corract.sweep_summary.sweep_summary` groups by.
     """
     import json
 

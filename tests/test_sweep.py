@@ -12,14 +12,8 @@ import pytest
 import yaml
 
 from corract.schema import ConfigError
-from corract.sweep import (
-    dvc_params,
-    hydra_override,
-    load_grid,
-    runs_frame,
-    sweep_summary,
-    t975,
-)
+from corract.sweep import dvc_params, hydra_override, load_grid
+from corract.sweep_summary import runs_frame, sweep_summary, t975
 from pipeline.tracking import sweep_tags
 
 REPO = Path(__file__).resolve().parents[1]

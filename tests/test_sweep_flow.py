@@ -20,7 +20,8 @@ from pathlib import Path
 import pytest
 
 from corract.schema import ConfigError
-from corract.sweep import RunnerSpec, dvc_params, load_grid, sweep_summary
+from corract.sweep import RunnerSpec, dvc_params, load_grid
+from corract.sweep_summary import sweep_summary
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = REPO / "sweeps" / "smoke.yaml"

@@ -86,7 +86,7 @@ def register(app: typer.Typer) -> None:
 
             tracking_uri = tracking.tracking_uri(load_params(params_file))
         if sweep is not None:  # the same table as `corract sweep summary ID`
-            from corract.sweep import sweep_summary
+            from corract.sweep_summary import sweep_summary
             from pipeline.flows import sweep_runs
 
             table = sweep_summary(sweep_runs(".", sweep))

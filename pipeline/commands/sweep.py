@@ -101,7 +101,7 @@ def summary(
     """Mean, std and a 95% interval across seeds per policy, scenario and swept key."""
     import pandas as pd
 
-    from corract.sweep import sweep_summary
+    from corract.sweep_summary import sweep_summary
     from pipeline import flows
 
     table = sweep_summary(flows.sweep_runs(".", sweep_id, source), over=over)

@@ -269,6 +269,7 @@ stages:
       - pipeline/tracking.py
       # --runner dask|processes|ray (episodes as Prefect tasks)
       - corract/sweep.py
+      - corract/sweep_summary.py
       - pipeline/flows.py
     params:
       - profile

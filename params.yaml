@@ -74,6 +74,7 @@ policy:
     pre_norm: false
     query_pos: fixed
     relative_dims: []
+    state_velocity: false
   corract:
     d_model: 128
     dim_feedforward: 512
@@ -91,6 +92,7 @@ policy:
     pre_norm: false
     query_pos: fixed
     relative_dims: []
+    state_velocity: false
     n_cost_latents: 2
     n_cost_blocks: 3
     cost_scale: true

@@ -83,6 +83,8 @@ policy:
     # action dims predicted as offsets from the current qpos (a_{t+j} - qpos_t); []: absolute,
     # as ACT's and diffusion_policy's code
     relative_dims: []
+    # true: the proprio token also reads the step qpos_t - qpos_{t-gap}; false: qpos only (ACT)
+    state_velocity: false
   corract:
     <<: *act_paper
     n_cost_latents: 2

@@ -110,11 +110,11 @@ class PolicySource:
         prev = self.history[0]  # gap steps ago, or frame 0 early in the episode
         batch: dict[str, Any] = {
             "qpos": torch.from_numpy(np.asarray(obs["qpos"], np.float32))[None],
+            "prev_qpos": torch.from_numpy(np.asarray(prev["qpos"], np.float32))[None],
             "images": self._images(obs, self.cameras),
         }
         if self.prev_cameras:
             batch["prev_images"] = self._images(prev, self.prev_cameras)
-            batch["prev_qpos"] = torch.from_numpy(np.asarray(prev["qpos"], np.float32))[None]
         chunk = self.policy.predict_action_chunk(batch)  # (1, k, D)
         return chunk[0].float().cpu().numpy()
 

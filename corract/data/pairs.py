@@ -15,6 +15,8 @@ PAIRS.zarr/
   stats/{qpos,action}_{min,max}          float32, per dim (Diffusion Policy's "limits")
   stats/delta_{mean,std,min,max}         float32, of a_{t+j} - qpos_t over every chunk entry
                                          (j < k, not padded): policies with `relative_dims`
+  stats/qstep_{mean,std}                 float32, of qpos_t - qpos_{t-gap} over every frame:
+                                         policies with `state_velocity`
   attrs: format, source_store, store_fingerprint, image sizes, correlation_camera, pair_gap,
          chunk_size, fps, cameras, joint_names, scenarios, std_min, ...
 ```
@@ -56,6 +58,10 @@ STATS_KEYS = ("qpos_mean", "qpos_std", "action_mean", "action_std")
 # Added later: caches built before them lack these (load_stats then leaves them out).
 LIMIT_KEYS = ("qpos_min", "qpos_max", "action_min", "action_max")
 DELTA_KEYS = ("delta_mean", "delta_std", "delta_min", "delta_max")
+STEP_KEYS = ("qstep_mean", "qstep_std")
+# Floor on the qstep std. ACT's 0.01 floor would bury the signal: a held target drifting at
+# 5 mm/s moves the joints about 0.001 rad a step at 10 Hz. This floor only guards constant dims.
+STEP_STD_MIN = 1e-6
 
 
 def pair_indices(episode_ends: np.ndarray, gap: int, chunk_size: int) -> dict[str, np.ndarray]:
@@ -144,6 +150,18 @@ def compute_delta_stats(
     return {k: v.astype(np.float32) for k, v in out.items()}
 
 
+def compute_step_stats(qpos: np.ndarray, prev_index: np.ndarray) -> dict[str, np.ndarray]:
+    """Mean and std of qpos_t - qpos_{t-gap} over every frame (zero at each episode's first
+    `gap` frames, whose previous frame is edge-padded, as the training samples and the closed
+    loop see them): the normaliser of `state_velocity`."""
+    q = np.asarray(qpos, np.float64)
+    step = q - q[np.asarray(prev_index)]  # (N, D)
+    return {
+        "qstep_mean": step.mean(0).astype(np.float32),
+        "qstep_std": np.clip(step.std(0), STEP_STD_MIN, None).astype(np.float32),
+    }
+
+
 def resize_frames(frames: np.ndarray, height: int, width: int) -> np.ndarray:
     """(B, H, W, 3) uint8 -> (B, height, width, 3) with cv2.INTER_AREA (no-op at the same size)."""
     if frames.shape[1:3] == (height, width):
@@ -217,6 +235,7 @@ def build_pairs(
     stats |= compute_delta_stats(
         qpos, action, idx["chunk_index"], idx["chunk_is_pad"], cfg.std_min, stats
     )
+    stats |= compute_step_stats(qpos, idx["prev_index"])
     h, w = cfg.image_height, cfg.image_width
 
     out = Path(out)
@@ -275,11 +294,12 @@ def open_pairs(path: str | os.PathLike) -> zarr.Group:
 
 def load_stats(pairs_path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Normalisation statistics stored with a pair cache (float32): qpos/action mean and std, and
-    min, max and the delta statistics where the cache has them.
+    min, max, the delta and the qstep statistics where the cache has them.
 
-    A cache built before min/max (or the delta statistics) were stored has only mean and std: it
-    still loads (absolute ACT and corract need nothing else); Diffusion Policy, or a policy with
-    `relative_dims`, then refuses it with an error saying to rebuild it (`corract data pairs`).
+    A cache built before min/max (or the delta or qstep statistics) were stored has only mean
+    and std: it still loads (absolute ACT and corract need nothing else); Diffusion Policy, or a
+    policy with `relative_dims` or `state_velocity`, then refuses it with an error saying to
+    rebuild it (`corract data pairs`).
     A cache without mean or std is not a pair cache: a clear error.
     """
     group = open_pairs(pairs_path)
@@ -288,5 +308,7 @@ def load_stats(pairs_path: str | os.PathLike) -> dict[str, np.ndarray]:
         raise StoreFormatError(
             f"{pairs_path}: stats: missing {missing}; rebuild it with `corract data pairs`"
         )
-    keys = STATS_KEYS + tuple(k for k in LIMIT_KEYS + DELTA_KEYS if f"stats/{k}" in group)
+    keys = STATS_KEYS + tuple(
+        k for k in LIMIT_KEYS + DELTA_KEYS + STEP_KEYS if f"stats/{k}" in group
+    )
     return {key: group[f"stats/{key}"][:] for key in keys}

@@ -10,6 +10,11 @@ normalised by the pair cache's `delta_*` statistics, and `predict_action_chunk` 
 so every caller still sees absolute targets. Over a 2-s chunk the offsets spread 2-7x less than
 the absolute joint targets (the cpu profile's demonstrations), so one normalised unit of error is
 that much less in radians.
+
+State velocity (`config.state_velocity`, ACT and corract): the state input is qpos_t and the step
+qpos_t - qpos_{t-gap} (from `prev_qpos`, edge-padded at the episode start as the previous frame
+is), the step normalised by the pair cache's `qstep_*` statistics. A policy whose targets are
+offsets cannot hold still without seeing that the arm still moves.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 STAT_KEYS = ("qpos_mean", "qpos_std", "action_mean", "action_std")
 DELTA_STAT_KEYS = ("delta_mean", "delta_std")
+STEP_STAT_KEYS = ("qstep_mean", "qstep_std")
 
 
 @dataclass(frozen=True)
@@ -109,13 +115,19 @@ def relative_dims(config: Any, features: PolicyFeatures) -> tuple[int, ...]:
     return dims
 
 
-def need_delta_stats(stats: dict[str, Any] | None, keys: tuple[str, ...]) -> None:
-    """A policy with relative_dims normalises by the pair cache's delta statistics."""
+def need_delta_stats(
+    stats: dict[str, Any] | None,
+    keys: tuple[str, ...],
+    setting: str = "relative_dims",
+    what: str = "a_{t+j} - qpos_t",
+) -> None:
+    """A policy with relative_dims (state_velocity) normalises by the pair cache's delta (qstep)
+    statistics."""
     missing = [k for k in keys if stats is not None and k not in stats]
     if missing:
         raise ValueError(
-            f"stats: missing {missing}: a policy with relative_dims needs the statistics of "
-            "a_{t+j} - qpos_t, which pair caches built before them lack: rebuild the cache with "
+            f"stats: missing {missing}: a policy with {setting} needs the statistics of "
+            f"{what}, which pair caches built before them lack: rebuild the cache with "
             "`corract data pairs`"
         )
 
@@ -153,6 +165,11 @@ class Policy(nn.Module):
             need_delta_stats(stats, DELTA_STAT_KEYS)
             self.register_buffer("delta_mean", _stat(stats, "delta_mean", f.action_dim, 0.0))
             self.register_buffer("delta_std", _stat(stats, "delta_std", f.action_dim, 1.0))
+        self.state_velocity = bool(getattr(config, "state_velocity", False))
+        if self.state_velocity:
+            need_delta_stats(stats, STEP_STAT_KEYS, "state_velocity", "qpos_t - qpos_{t-gap}")
+            self.register_buffer("qstep_mean", _stat(stats, "qstep_mean", f.state_dim, 0.0))
+            self.register_buffer("qstep_std", _stat(stats, "qstep_std", f.state_dim, 1.0))
         self.register_buffer(
             "img_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False
         )
@@ -175,10 +192,26 @@ class Policy(nn.Module):
     # ----- normalisation -------------------------------------------------------------------
     def stats(self) -> dict[str, list[float]]:
         keys = STAT_KEYS + (DELTA_STAT_KEYS if self.relative_dims else ())
+        keys += STEP_STAT_KEYS if self.state_velocity else ()
         return {k: getattr(self, k).tolist() for k in keys}
 
     def norm_qpos(self, q: Tensor) -> Tensor:
         return (q - self.qpos_mean) / self.qpos_std
+
+    @property
+    def state_input_dim(self) -> int:
+        """Width of `state_input`: D, or 2 D with `state_velocity`."""
+        return self.features.state_dim * (2 if self.state_velocity else 1)
+
+    def state_input(self, obs: dict[str, Any]) -> Tensor:
+        """The normalised state (B, state_input_dim): qpos, then the step since t - gap."""
+        q = self.norm_qpos(obs["qpos"])
+        if not self.state_velocity:
+            return q
+        if "prev_qpos" not in obs:
+            raise KeyError(f"prev_qpos: policy {self.name} with state_velocity needs it")
+        step = (obs["qpos"] - obs["prev_qpos"] - self.qstep_mean) / self.qstep_std
+        return torch.cat((q, step), dim=-1)  # (B, 2 D)
 
     def mixed(self, absolute: str, delta: str) -> Tensor:
         """A (D,) statistic: the `delta` buffer on the relative dims, `absolute` elsewhere."""

@@ -11,7 +11,14 @@ import pytest
 from corract.config import DataConfig
 from corract.data import load_stats
 from corract.data.ingest import ingest, open_store
-from corract.data.pairs import DELTA_KEYS, PAIRS_FORMAT, build_pairs, open_pairs, pair_indices
+from corract.data.pairs import (
+    DELTA_KEYS,
+    PAIRS_FORMAT,
+    STEP_KEYS,
+    build_pairs,
+    open_pairs,
+    pair_indices,
+)
 
 
 def test_pair_indices_pad_both_episode_ends() -> None:
@@ -48,7 +55,7 @@ def test_cache_contents(episodes: list[Path], tmp_path: Path) -> None:
     assert sorted(stats) == [
         "action_max", "action_mean", "action_min", "action_std",
         "delta_max", "delta_mean", "delta_min", "delta_std",
-        "qpos_max", "qpos_mean", "qpos_min", "qpos_std",
+        "qpos_max", "qpos_mean", "qpos_min", "qpos_std", "qstep_mean", "qstep_std",
     ]  # fmt: skip
     np.testing.assert_allclose(stats["qpos_mean"], qpos.mean(0), rtol=1e-5, atol=1e-6)
     np.testing.assert_array_equal(stats["action_min"], action.min(0))
@@ -106,7 +113,7 @@ def test_load_stats_reads_a_cache_without_limits(episodes: list[Path], tmp_path:
     store_path = ingest([episodes[0].parent], tmp_path / "s.zarr", progress=False)
     cfg = DataConfig(image_height=16, image_width=20, chunk_size=5)
     pairs = build_pairs(store_path, tmp_path / "p.zarr", cfg, progress=False)
-    for key in ("qpos_min", "qpos_max", "action_min", "action_max", *DELTA_KEYS):
+    for key in ("qpos_min", "qpos_max", "action_min", "action_max", *DELTA_KEYS, *STEP_KEYS):
         shutil.rmtree(pairs / "stats" / key)
     assert sorted(load_stats(pairs)) == ["action_mean", "action_std", "qpos_mean", "qpos_std"]
     shutil.rmtree(pairs / "stats" / "qpos_std")

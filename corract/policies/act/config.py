@@ -47,6 +47,10 @@ class ACTConfig:
     # the pair cache's delta statistics); the rest absolute. () (ACT's and diffusion_policy's
     # code): all absolute. See corract/policies/base.py.
     relative_dims: tuple[int, ...] = ()
+    # True: the proprio token also reads qpos_t - qpos_{t-gap} (`prev_qpos`), so the policy sees
+    # how the arm moves (with relative targets it cannot brake a held target otherwise). False:
+    # qpos only, as ACT.
+    state_velocity: bool = False
 
     def __post_init__(self) -> None:
         if self.d_model < 1 or self.dim_feedforward < 1:

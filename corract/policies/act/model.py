@@ -50,7 +50,7 @@ class ACTPolicy(Policy):
         self.input_proj = nn.Conv2d(bb.num_channels, d, 1)
         self.cam_embed = nn.Parameter(torch.randn(len(f.cameras), d) * 0.02)
         self.register_buffer("img_pos", sine_2d(*self.feat_hw, d), persistent=False)  # (hw, d)
-        self.state_proj = nn.Linear(f.state_dim, d)
+        self.state_proj = nn.Linear(self.state_input_dim, d)  # qpos [+ step, state_velocity]
         self.latent_out_proj = nn.Linear(c.latent_dim, d)
         self.extra_pos = nn.Embedding(2, d)  # positions of the [z, proprio] tokens
         args = (d, c.n_heads, c.dim_feedforward, c.dropout, c.pre_norm)
@@ -127,7 +127,7 @@ class ACTPolicy(Policy):
         b = z.shape[0]
         tokens = [
             self.latent_out_proj(z)[:, None],
-            self.state_proj(self.norm_qpos(obs["qpos"]))[:, None],
+            self.state_proj(self.state_input(obs))[:, None],
         ]
         pos = [self.extra_pos.weight.unsqueeze(0).expand(b, -1, -1)]  # (B, 2, d)
         for i, cam in enumerate(self.features.cameras):

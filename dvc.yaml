@@ -37,6 +37,7 @@ stages:
       - corract/data/episode.py
       - corract/data/ingest.py
       - corract/data/lerobot.py
+      - corract/data/video_read.py
       - corract/data/pairs.py
       - corract/data/zarr_io.py
       - corract/data/record.py
@@ -66,6 +67,7 @@ stages:
       - corract/data/episode.py
       - corract/data/ingest.py
       - corract/data/lerobot.py
+      - corract/data/video_read.py
       - corract/data/pairs.py
       - corract/data/zarr_io.py
       - sim/__init__.py
@@ -89,6 +91,7 @@ stages:
       - corract/data/episode.py
       - corract/data/ingest.py
       - corract/data/lerobot.py
+      - corract/data/video_read.py
       - corract/data/pairs.py
       - corract/data/zarr_io.py
       - sim/__init__.py
@@ -132,6 +135,7 @@ stages:
       - corract/data/episode.py
       - corract/data/ingest.py
       - corract/data/lerobot.py
+      - corract/data/video_read.py
       - corract/data/pairs.py
       - corract/data/zarr_io.py
       - corract/data/dataset.py
@@ -186,6 +190,7 @@ stages:
       - corract/data/episode.py
       - corract/data/ingest.py
       - corract/data/lerobot.py
+      - corract/data/video_read.py
       - corract/data/pairs.py
       - corract/data/zarr_io.py
       - corract/nn
@@ -218,6 +223,7 @@ stages:
       - corract/data/episode.py
       - corract/data/ingest.py
       - corract/data/lerobot.py
+      - corract/data/video_read.py
       - corract/data/pairs.py
       - corract/data/zarr_io.py
       - sim/__init__.py
@@ -258,6 +264,7 @@ stages:
       - corract/data/episode.py
       - corract/data/ingest.py
       - corract/data/lerobot.py
+      - corract/data/video_read.py
       - corract/data/pairs.py
       - corract/data/zarr_io.py
       - corract/nn
@@ -271,6 +278,7 @@ stages:
       - corract/sweep.py
       - corract/sweep_summary.py
       - pipeline/flows.py
+      - pipeline/evaluate_flow.py
     params:
       - profile
       - eval.episodes

@@ -264,7 +264,7 @@ def test_evaluation_episodes_fan_out_as_tasks(monkeypatch: pytest.MonkeyPatch) -
     import dataclasses
 
     from corract import evaluate as ev
-    from pipeline.flows import episode_shards, evaluate_with_prefect
+    from pipeline.evaluate_flow import episode_shards, evaluate_with_prefect
 
     def fake(spec, workers=1, progress=None):
         return [

@@ -56,6 +56,7 @@ from tqdm import tqdm
 
 from corract.data.episode import EpisodeError, EpisodeInfo, _check_numeric
 from corract.data.ingest import StoreEpisode, is_lerobot_dataset, sha256
+from corract.data.video_read import VideoCursor, probe_video
 
 STATE, ACTION = "observation.state", "action"
 OPTIONAL = {"qvel": "observation.velocity", "effort": "observation.effort"}
@@ -265,71 +266,6 @@ def _matrix(table: pa.Table, column: str, dim: int, shown: Path) -> np.ndarray:
     return values.reshape(len(arr), dim)
 
 
-class _VideoCursor:
-    """Sequential frames of one video file; a request behind the current position reopens it."""
-
-    def __init__(self, path: Path, field: str, hw: tuple[int, int]) -> None:
-        self.path, self.field, self.hw = path, field, hw
-        self._gen: Any = None
-        self.pos = 0
-
-    def _open(self) -> None:
-        import imageio_ffmpeg
-
-        self.close()
-        # passthrough: every decoded frame once, none duplicated or dropped to fit a rate
-        self._gen = imageio_ffmpeg.read_frames(
-            str(self.path), pix_fmt="rgb24", output_params=["-fps_mode", "passthrough"]
-        )
-        try:
-            next(self._gen)  # the metadata
-        except (OSError, RuntimeError, StopIteration) as err:
-            raise EpisodeError(self.path, self.field, f"cannot decode the video: {err}") from None
-        self.pos = 0
-
-    def read(self, start: int, stop: int, what: str) -> np.ndarray:
-        """Frames [start, stop) -> (stop - start, H, W, 3) uint8."""
-        if self._gen is None or start < self.pos:
-            self._open()
-        h, w = self.hw
-        out = np.empty((stop - start, h, w, 3), dtype=np.uint8)
-        while self.pos < stop:
-            try:
-                raw = next(self._gen)
-            except StopIteration:
-                raise EpisodeError(
-                    self.path,
-                    self.field,
-                    f"video shorter than its episodes: it ends after {self.pos} frames, {what} "
-                    f"needs frames {start}..{stop - 1}",
-                ) from None
-            except (OSError, RuntimeError) as err:
-                raise EpisodeError(
-                    self.path, self.field, f"cannot decode frame {self.pos}: {err}"
-                ) from None
-            if self.pos >= start:
-                out[self.pos - start] = np.frombuffer(raw, np.uint8).reshape(h, w, 3)
-            self.pos += 1
-        return out
-
-    def close(self) -> None:
-        if self._gen is not None:
-            self._gen.close()  # stops ffmpeg
-            self._gen = None
-
-
-def _probe(path: Path, field: str) -> dict[str, Any]:
-    import imageio_ffmpeg
-
-    gen = imageio_ffmpeg.read_frames(str(path), pix_fmt="rgb24")
-    try:
-        return next(gen)
-    except (OSError, RuntimeError, StopIteration) as err:
-        raise EpisodeError(path, field, f"not a readable video: {err}") from None
-    finally:
-        gen.close()
-
-
 class _Dataset:
     """One dataset folder: checked metadata, every episode's rows, decoders while copying."""
 
@@ -339,7 +275,7 @@ class _Dataset:
         rows = _episode_rows(info)
         self.lowdim: dict[int, dict[str, np.ndarray]] = {}
         self.frame_ranges: dict[tuple[int, str], tuple[Path, int]] = {}  # (episode, key) -> first
-        self._cursors: dict[str, _VideoCursor] = {}
+        self._cursors: dict[str, VideoCursor] = {}
         self._file_sha: dict[Path, str] = {}
         by_file: dict[tuple[int, int], list[dict[str, Any]]] = {}
         for row in rows:
@@ -444,7 +380,7 @@ class _Dataset:
     def _check_video(self, path: Path, uses: list[tuple[str, int, int, int]]) -> None:
         key = uses[0][0]
         field = f"videos/{key}"
-        meta = _probe(path, field)
+        meta = probe_video(path, field)
         h, w = self.info.shapes[key]
         if tuple(meta.get("size", ())) != (w, h):
             got = meta.get("size")
@@ -512,9 +448,7 @@ class _Dataset:
         if cursor is None or cursor.path != vpath:
             if cursor is not None:
                 cursor.close()
-            cursor = self._cursors[key] = _VideoCursor(
-                vpath, f"videos/{key}", self.info.shapes[key]
-            )
+            cursor = self._cursors[key] = VideoCursor(vpath, f"videos/{key}", self.info.shapes[key])
         for s in range(0, n, block):
             yield cursor.read(first + s, first + min(s + block, n), f"episode {e}")
 

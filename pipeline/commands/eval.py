@@ -81,7 +81,7 @@ def run_eval(
 
     `runner` "local" runs the episodes in this machine's worker processes; "processes", "dask"
     or "ray" (with `address`: a cluster's scheduler) runs them as Prefect tasks
-    (`pipeline.flows.evaluate_with_prefect`), the same rows either way.
+    (`pipeline.evaluate_flow.evaluate_with_prefect`), the same rows either way.
     """
     import sim
     from corract.data.atomic import atomic_dir
@@ -152,7 +152,7 @@ def run_eval(
     if runner_spec is None:
         results = _run_with_progress(spec, workers, progress)
     else:
-        from pipeline.flows import evaluate_with_prefect
+        from pipeline.evaluate_flow import evaluate_with_prefect
 
         results = evaluate_with_prefect(spec, runner_spec)
     rows = [r["row"] for r in results]

@@ -324,8 +324,8 @@ def test_video_ending_early_is_caught_while_decoding(
     import corract.data.lerobot as lr
 
     path = _short_video(dataset)
-    probe = lr._probe
-    monkeypatch.setattr(lr, "_probe", lambda p, f: {**probe(p, f), "duration": None})
+    probe = lr.probe_video
+    monkeypatch.setattr(lr, "probe_video", lambda p, f: {**probe(p, f), "duration": None})
     out = tmp_path / "s.zarr"
     with pytest.raises(
         EpisodeError, match=r"it ends after 14 frames, episode 1 needs frames 10..16"

@@ -45,6 +45,7 @@ data:
   record_noise:
     std: 0.0
     tau: 2.0
+    release_tau: null
   image_height: 48
   image_width: 64
   correlation_camera: global_front

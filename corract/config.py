@@ -39,10 +39,16 @@ class NoiseConfig:
 
     std: float = 0.0  # rad, stationary std per arm joint; 0: no noise (plain demonstrations)
     tau: float = 2.0  # s, time constant of its two low-pass filters (accelerations ~ std / tau^2)
+    # s, time constant of its decay once the expert has grasped; null: tau. A short one keeps
+    # the hold phase as precise as clean data (results/velocity: over tau 2 s the decaying
+    # perturbation made the hold's offsets 6x those of clean demonstrations).
+    release_tau: float | None = None
 
     def __post_init__(self) -> None:
         if not (self.std >= 0.0 and self.tau > 0.0):
             raise ValueError(f"record_noise: expected std >= 0 and tau > 0, got {self}")
+        if self.release_tau is not None and not self.release_tau > 0.0:
+            raise ValueError(f"record_noise.release_tau: expected null or > 0, got {self}")
 
 
 @dataclass(frozen=True)

@@ -67,6 +67,7 @@ class JointNoise:
         self.dims = dims
         a = float(np.exp(-dt / noise.tau))
         self.a = a
+        self.a_release = float(np.exp(-dt / (noise.release_tau or noise.tau)))
         # impulse response (1 - a)^2 (n + 1) a^n: sum of squares (1-a)^4 (1+a^2) / (1-a^2)^3
         gain = (1 - a) ** 4 * (1 + a * a) / (1 - a * a) ** 3
         self.scale = noise.std / np.sqrt(gain)
@@ -75,11 +76,13 @@ class JointNoise:
         self.value = np.zeros(dims)
 
     def step(self, grow: bool) -> np.ndarray:
-        """The next perturbation (dims,): it starts at 0; once `grow` is False it only decays."""
+        """The next perturbation (dims,): it starts at 0; once `grow` is False it only decays,
+        with time constant `release_tau`."""
         fresh = self.rng.standard_normal(self.dims)  # drawn every step: the stream stays aligned
         drive = self.scale * fresh if grow else np.zeros(self.dims)
-        self.first = self.a * self.first + (1 - self.a) * drive
-        self.value = self.a * self.value + (1 - self.a) * self.first
+        a = self.a if grow else self.a_release
+        self.first = a * self.first + (1 - a) * drive
+        self.value = a * self.value + (1 - a) * self.first
         return self.value
 
 

@@ -119,3 +119,19 @@ def test_joint_noise_is_smooth_scaled_and_decays_after_the_grasp() -> None:
     assert np.abs(after[-1]).max() < 0.05 * np.abs(before).max()  # gone within 6 tau
     with pytest.raises(ValueError, match="record_noise: expected std >= 0 and tau > 0"):
         NoiseConfig(std=0.01, tau=0.0)
+    with pytest.raises(ValueError, match=r"record_noise\.release_tau: expected null or > 0"):
+        NoiseConfig(std=0.01, release_tau=0.0)
+
+
+def test_joint_noise_released_faster_at_the_grasp() -> None:
+    """release_tau 0.5 s: gone within 3 s of the grasp, where tau 2 s leaves most of it."""
+    tails = {}
+    for release in (None, 0.5):
+        noise = rec.JointNoise(NoiseConfig(0.01, 2.0, release), dims=6, dt=0.1, seed=1)
+        for _ in range(600):
+            noise.step(grow=True)
+        before = np.abs(noise.value).max()
+        after = np.array([noise.step(grow=False) for _ in range(30)])  # 3 s
+        assert np.abs(np.diff(after, axis=0)).max() < 0.2 * before  # a smooth decay, no jump
+        tails[release] = np.abs(after[-1]).max() / before
+    assert tails[0.5] < 0.05 < 0.25 < tails[None]

@@ -39,9 +39,9 @@ class NoiseConfig:
 
     std: float = 0.0  # rad, stationary std per arm joint; 0: no noise (plain demonstrations)
     tau: float = 2.0  # s, time constant of its two low-pass filters (accelerations ~ std / tau^2)
-    # s, time constant of its decay once the expert has grasped; null: tau. A short one keeps
-    # the hold phase as precise as clean data (results/velocity: over tau 2 s the decaying
-    # perturbation made the hold's offsets 6x those of clean demonstrations).
+    # s, time constant of its decay once the expert starts closing the gripper; null: tau. A
+    # short one (0.3 s) has the arm back on the expert's path before the fingers touch: the
+    # joint offset at rest is then 1.0 mrad (clean data 0.3, tau 2 s 9.2; results/velocity).
     release_tau: float | None = None
 
     def __post_init__(self) -> None:

@@ -12,8 +12,9 @@ arm joint, stationary std `noise.std` rad, time constant `noise.tau` s, from the
 while the file stores the expert's clean targets as the actions. The expert re-plans from the
 target's state, never from the arm's, so its clean target at a perturbed state is the way back: the
 demonstrations then show how to recover from the small errors a learned policy makes, which plain
-demonstrations never visit. The perturbation stops growing once the target is grasped and decays
-over `tau`, so the hold and the stop are undisturbed. The gripper is never perturbed.
+demonstrations never visit. The perturbation stops growing once the expert starts closing the
+gripper (or the target is grasped) and decays over `noise.release_tau` (null: `tau`), so the arm
+is back on the expert's path before the fingers touch. The gripper is never perturbed.
 """
 
 from __future__ import annotations
@@ -109,7 +110,8 @@ def run_expert_episode(
         frames: dict[str, list[np.ndarray]] = {cam: [] for cam in config.cameras}
         arm = len(JOINT_NAMES) - 1  # the action is the arm's joints, then the gripper
         jitter = JointNoise(noise, arm, config.control_dt, seed) if noise and noise.std else None
-        grasped, pushes = False, []
+        opening = float(expert.gripper_open) - 1e-4  # below it: the expert is closing
+        releasing, pushes = False, []
         while True:
             action = np.asarray(expert.act(obs, info), dtype=np.float32)
             for key in ("qpos", "qvel", "effort"):
@@ -118,9 +120,13 @@ def run_expert_episode(
             for cam in config.cameras:
                 frames[cam].append(np.asarray(obs["images"][cam], dtype=np.uint8))
             executed = action
-            grasped = grasped or bool(info.get("grasped", False))
+            # the perturbation stops growing once the expert starts closing the gripper: its
+            # targets after the grasp assume the nominal grasp pose, so an arm still perturbed
+            # at contact grasps off-pose and then strains against the expert's targets (20 mrad
+            # at rest with the release at the grasp; results/velocity/README.md)
+            releasing = releasing or bool(info.get("grasped", False)) or action[arm] < opening
             if jitter is not None:
-                push = jitter.step(grow=not grasped)
+                push = jitter.step(grow=not releasing)
                 executed = action.copy()
                 executed[:arm] = np.clip(
                     action[:arm] + push, env.action_space.low[:arm], env.action_space.high[:arm]

@@ -135,3 +135,16 @@ def test_joint_noise_released_faster_at_the_grasp() -> None:
         assert np.abs(np.diff(after, axis=0)).max() < 0.2 * before  # a smooth decay, no jump
         tails[release] = np.abs(after[-1]).max() / before
     assert tails[0.5] < 0.05 < 0.25 < tails[None]
+
+
+def test_noise_is_released_when_the_expert_starts_closing(smoke_sim) -> None:
+    """Released at the grasp, a perturbed arm would grasp off-pose and strain against the
+    expert's targets; released when the gripper starts closing, it is back before contact."""
+    noise = NoiseConfig(std=0.01, tau=2.0, release_tau=0.3)
+    ep = rec.run_expert_episode("standard", 0, replace(smoke_sim, episode_seconds=30.0), noise)
+    grip = ep["action"][:, 6]
+    close = int(np.argmax(grip < grip[0] - 1e-4))  # the first step the expert closes
+    assert close > 0 and ep["success"]
+    size = np.abs(ep["perturbation"]).max(axis=1)  # (T,)
+    assert size[close] > 1e-3  # it was perturbing the approach
+    assert size[close + 15] < 0.05 * size[close]  # gone 1.5 s later, before the fingers touch

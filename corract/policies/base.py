@@ -115,14 +115,15 @@ def relative_dims(config: Any, features: PolicyFeatures) -> tuple[int, ...]:
     return dims
 
 
-def need_delta_stats(
+def need_stats(
     stats: dict[str, Any] | None,
     keys: tuple[str, ...],
     setting: str = "relative_dims",
     what: str = "a_{t+j} - qpos_t",
 ) -> None:
-    """A policy with relative_dims (state_velocity) normalises by the pair cache's delta (qstep)
-    statistics."""
+    """Refuse stats that lack `keys`: statistics of `what` that `setting` normalises by and that
+    pair caches built before them do not have (delta for relative_dims, qstep for
+    state_velocity)."""
     missing = [k for k in keys if stats is not None and k not in stats]
     if missing:
         raise ValueError(
@@ -162,12 +163,12 @@ class Policy(nn.Module):
         mask[list(self.relative_dims)] = 1.0
         self.register_buffer("relative_mask", mask, persistent=False)  # (D,) 1 where relative
         if self.relative_dims:
-            need_delta_stats(stats, DELTA_STAT_KEYS)
+            need_stats(stats, DELTA_STAT_KEYS)
             self.register_buffer("delta_mean", _stat(stats, "delta_mean", f.action_dim, 0.0))
             self.register_buffer("delta_std", _stat(stats, "delta_std", f.action_dim, 1.0))
         self.state_velocity = bool(getattr(config, "state_velocity", False))
         if self.state_velocity:
-            need_delta_stats(stats, STEP_STAT_KEYS, "state_velocity", "qpos_t - qpos_{t-gap}")
+            need_stats(stats, STEP_STAT_KEYS, "state_velocity", "qpos_t - qpos_{t-gap}")
             self.register_buffer("qstep_mean", _stat(stats, "qstep_mean", f.state_dim, 0.0))
             self.register_buffer("qstep_std", _stat(stats, "qstep_std", f.state_dim, 1.0))
         self.register_buffer(

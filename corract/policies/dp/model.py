@@ -30,7 +30,7 @@ from corract.config import InferenceConfig
 from corract.nn.resnet import ResNetBackbone
 from corract.nn.schedulers import NoiseScheduler
 from corract.nn.unet1d import ConditionalUnet1D
-from corract.policies.base import Policy, PolicyFeatures, _stat, need_delta_stats
+from corract.policies.base import Policy, PolicyFeatures, _stat, need_stats
 from corract.policies.dp.config import DP_RECIPE, DPConfig
 from corract.policies.registry import register_policy
 
@@ -164,7 +164,7 @@ class DiffusionPolicy(Policy):
             self.register_buffer("action_min", _limit(stats, "action_min", f.action_dim, -1.0))
             self.register_buffer("action_max", _limit(stats, "action_max", f.action_dim, 1.0))
             if self.relative_dims:
-                need_delta_stats(stats, ("delta_min", "delta_max"))
+                need_stats(stats, ("delta_min", "delta_max"))
                 self.register_buffer("delta_min", _stat(stats, "delta_min", f.action_dim, -1.0))
                 self.register_buffer("delta_max", _stat(stats, "delta_max", f.action_dim, 1.0))
             bad = [

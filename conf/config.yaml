@@ -48,7 +48,7 @@ data:
   # DART noise while recording: the arm executes the expert's joint targets plus a smooth
   # perturbation (std rad per arm joint, low-pass time constant tau s); the stored actions stay
   # the expert's, so the demonstrations show recoveries. std 0: none.
-  record_noise: {std: 0.0, tau: 2.0, release_tau: null}  # release_tau: decay after the grasp (null: tau)
+  record_noise: {std: 0.0, tau: 2.0, release_tau: null}  # release_tau: decay once the expert closes the gripper (null: tau)
   image_height: 96
   image_width: 128
   correlation_camera: global_front

@@ -113,9 +113,13 @@ def main(argv: list[str] | None = None) -> int:
             for eps in epss:
                 rows.append(run_one(p, seed, mode, eps, args.settle, args.seconds))
                 r = rows[-1]
+                head = f"seed {seed} {mode:8s} eps {eps:4.2f} mrad:"
+                if not r["started"]:  # the expert never brought it to rest: nothing to measure
+                    print(f"{head} target never at rest under the expert, skipped", flush=True)
+                    continue
                 print(
-                    f"seed {seed} {mode:8s} eps {eps:4.2f} mrad: speed after 1 s "
-                    f"{r['speed_1s_mm_s']:.2f}, end {r['speed_end_mm_s']:.2f} mm/s",
+                    f"{head} speed after 1 s {r['speed_1s_mm_s']:.2f}, "
+                    f"end {r['speed_end_mm_s']:.2f} mm/s",
                     flush=True,
                 )
     summary = {}

@@ -43,9 +43,9 @@ data:
   workers: 2
   keep_failed: false
   record_noise:
-    std: 0.0
+    std: 0.01
     tau: 2.0
-    release_tau: null
+    release_tau: 0.3
   image_height: 48
   image_width: 64
   correlation_camera: global_front

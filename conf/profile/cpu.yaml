@@ -16,6 +16,10 @@ sim:
 data:
   image_height: 48
   image_width: 64
+  # DART noise while recording, released at the gripper's close (README, "DART noise"). Measured
+  # (results/velocity/, corract at this profile, 50 test episodes of `standard`): 11/50 strict
+  # successes against 3/50 on clean demonstrations, with the same recipe.
+  record_noise: {std: 0.01, tau: 2.0, release_tau: 0.3}
 train:
   epochs: 8
   batch_size: 32  # 1.4x the samples/s of 16 (per-step overhead of the small transformer)

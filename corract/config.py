@@ -201,7 +201,7 @@ class TrainConfig:
         """`precision`, with "auto" decided by this machine's hardware.
 
         Why: emulated bf16 is slower than fp32 (a 2-core Xeon without bf16 instructions trained
-        act at 3.6 samples/s in bf16-mixed, 8.7 in fp32), while AMX makes it 1.6x faster.
+        act at 3.6 samples/s in bf16-mixed, 8.7 in fp32), while with AMX it is 1.3-1.6x faster.
         """
         if self.precision != "auto":
             return self.precision

@@ -23,8 +23,9 @@ data:
 train:
   epochs: 8
   batch_size: 32  # 1.4x the samples/s of 16 (per-step overhead of the small transformer)
-  # bf16-mixed where the CPU has bf16 hardware (AMX / AVX512_BF16: 1.6x faster than fp32 on such
-  # a machine), else 32-true (bf16 is emulated without it: act 3.6 vs 8.7 samples/s here).
+  # bf16-mixed where the CPU has bf16 hardware (AMX / AVX512_BF16: 1.3x (act) to 1.6x (dp) the
+  # samples/s of fp32 on such a 2-core Xeon, README), else 32-true (bf16 is emulated without it:
+  # act 3.6 vs 8.7 samples/s).
   precision: auto
   checkpoint_every_n_steps: 200
   eval_every_epochs: 2

@@ -50,6 +50,7 @@ stages:
       - data.episodes
       - data.keep_failed
       - data.record_noise
+      - data.expert_feature
       - seed
     outs:
       - data/episodes

@@ -49,6 +49,9 @@ data:
   # perturbation (std rad per arm joint, low-pass time constant tau s); the stored actions stay
   # the expert's, so the demonstrations show recoveries. std 0: none.
   record_noise: {std: 0.0, tau: 2.0, release_tau: null}  # release_tau: decay once the expert closes the gripper (null: tau)
+  # which of the target's two fins the expert takes: random (per episode seed: two modes in the
+  # demonstrations) or nearest (to the tool at the start: one rule the images show)
+  expert_feature: random
   image_height: 96
   image_width: 128
   correlation_camera: global_front
@@ -158,6 +161,10 @@ train:
   eval_episodes: 3
   eval_scenario: standard
   eval_seed_offset: 50000
+  # Chunk steps past a demonstration's end (the last action repeats there): mask = left out of
+  # the loss (ACT's, the default); hold = trained on as holding the last action (a demonstration
+  # here ends at rest and the expert then holds; see TrainConfig.end_padding).
+  end_padding: mask
   # Optimisation per policy: AdamW, lr (lr_backbone: the backbones' rate, null = lr), betas, eps,
   # weight_decay, scheduler constant | cosine (per step, to 0 at the last step) after
   # warmup_steps of linear warm-up, grad_clip (max norm, 0: off). Defaults: each method's

@@ -60,6 +60,9 @@ class DataConfig:
     workers: int = 2
     keep_failed: bool = False
     record_noise: NoiseConfig = NoiseConfig()
+    # which fin the expert takes (sim.expert.ExpertSettings.feature_choice): "random" per episode
+    # seed (two modes in the demonstrations) or "nearest" to the tool at the start (one rule)
+    expert_feature: Literal["random", "nearest"] = "random"
     image_height: int = 96  # training resolution (frames are resized in the pairs stage)
     image_width: int = 128
     # camera names come from the episode store (any names: a real robot's `cam_high`, ...);
@@ -196,6 +199,13 @@ class TrainConfig:
     eval_episodes: int = 3
     eval_scenario: str = "standard"
     eval_seed_offset: int = 50_000
+    # Chunk steps past an episode's end (the pair cache repeats the last action there): "mask"
+    # leaves them out of the loss (ACT, LeRobot); "hold" trains on them as holding the last
+    # action. A demonstration of this bench ends once the target has been at rest for
+    # rest_hold_seconds, and the expert then holds, so the repeated action is what it would do;
+    # masked, the last k - 1 steps of every chunk taken near the end are never supervised, and
+    # those steps are what temporal aggregation averages in while the policy should hold still.
+    end_padding: Literal["mask", "hold"] = "mask"
 
     def resolved_precision(self) -> str:
         """`precision`, with "auto" decided by this machine's hardware.

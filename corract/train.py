@@ -208,6 +208,7 @@ def make_datamodule(params: Params, pairs_path: Path, prev_cameras: tuple[str, .
         prev_cameras=tuple(prev_cameras),
         in_memory=d.in_memory,
         in_memory_max_gb=d.in_memory_max_gb,
+        end_padding=params.train.end_padding,
     )
 
 

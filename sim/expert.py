@@ -3,8 +3,10 @@
 It reads the privileged state in `info` (never the images):
 - the target's motion is predicted at constant velocity (`target_velocity`: vx, vy, yaw rate),
   re-estimated at every step;
-- one grasp feature (`grasp_features`, row = x, y, z, yaw of the finger-closing direction) is
-  drawn at random per episode from the episode seed, so demonstrations are multimodal;
+- one grasp feature (`grasp_features`, row = x, y, z, yaw of the finger-closing direction) per
+  episode: drawn at random from the episode seed (`feature_choice` "random": the demonstrations
+  are multimodal, one fin or the other), or the one nearest the tool at the start ("nearest": a
+  rule the images show, and one that stays true as the tool closes in on that fin);
 - the gripper approaches from above: the tool's approach axis (flange z) points down and its
   closing axis (flange y) lies along the feature's closing direction; where the vertical grasp is
   out of reach (J5's limit) it leans about the closing axis (`max_tilt`), and of the two finger
@@ -45,6 +47,7 @@ from sim.kinematics import (
 from sim.piper import GRIPPER_STROKE, JOINT_LOWER, JOINT_UPPER
 from sim.platform import TOOL_FROM_FLANGE
 
+FEATURE_CHOICES = ("random", "nearest")
 FEATURE_WIDTH = FIN_SIZE[1]  # m, thickness of a grip fin across the closing direction
 
 
@@ -69,6 +72,15 @@ class ExpertSettings:
     max_tilt: float = 0.9  # rad
     tilt_step: float = 0.15  # rad
     joint_margin: float = 0.04  # rad kept from every joint limit by the planned postures
+    # which fin to take: "random" (drawn from the episode seed) or "nearest" (to the tool at the
+    # start); either falls back to the other fin when the arm cannot reach its choice in time
+    feature_choice: str = "random"
+
+    def __post_init__(self) -> None:
+        if self.feature_choice not in FEATURE_CHOICES:
+            raise ValueError(
+                f"feature_choice: expected one of {FEATURE_CHOICES}, got {self.feature_choice!r}"
+            )
 
 
 def _rot_z(a: float) -> np.ndarray:
@@ -143,6 +155,9 @@ class ScriptedExpert:
         self.t_d = self.t_c = np.inf  # while timing the approach the plan stays at hover height
         feats = np.asarray(info["grasp_features"], dtype=float)
         order = self._rng.permutation(len(feats))
+        if s.feature_choice == "nearest":
+            tcp = np.asarray(info["tcp_position"], dtype=float)
+            order = np.argsort(np.linalg.norm(feats[:, :3] - tcp, axis=1), kind="stable")
         self.feature, self.t_a = int(order[0]), None
         for k in order:  # the drawn feature, or the next one that the arm can reach in time
             self.feature = int(k)

@@ -8,7 +8,7 @@ prev_qpos     float32 (D,)        at t - gap (edge-padded at the episode start)
 images        {cam: uint8 (3, H, W)} at t, every camera
 prev_images   {cam: uint8 (3, H, W)} at t - gap, cameras in prev_cameras
 action        float32 (k, A)      a_t .. a_{t+k-1}; past the episode end the last action repeats
-action_is_pad bool (k,)
+action_is_pad bool (k,)           True past the episode end (all False with end_padding "hold")
 episode_index, frame_index  int64
 ```
 
@@ -118,7 +118,11 @@ class PairsDataset(Dataset):
         in_memory: bool = False,
         *,
         cache: PairsCache | None = None,
+        end_padding: Literal["mask", "hold"] = "mask",
     ) -> None:
+        if end_padding not in ("mask", "hold"):
+            raise ValueError(f"end_padding: expected 'mask' or 'hold', got {end_padding!r}")
+        self.hold_end = end_padding == "hold"
         self.cache = cache if cache is not None else PairsCache(pairs_path, in_memory=in_memory)
         n = self.cache.n_frames
         self.indices = (
@@ -146,13 +150,16 @@ class PairsDataset(Dataset):
         c, low = self.cache, self.cache.low
         t = self.indices[np.asarray(positions, dtype=np.int64)]  # (B,)
         prev = low["prev_index"][t]
+        is_pad = low["chunk_is_pad"][t]  # (B, k)
+        if self.hold_end:  # the repeated last action is a target like any other
+            is_pad = np.zeros_like(is_pad)
         return {
             "qpos": torch.from_numpy(low["qpos"][t]),
             "prev_qpos": torch.from_numpy(low["qpos"][prev]),
             "images": {cam: _chw(c.frames(cam, t)) for cam in c.cameras},
             "prev_images": {cam: _chw(c.frames(cam, prev)) for cam in self.prev_cameras},
             "action": torch.from_numpy(low["action"][low["chunk_index"][t]]),  # (B, k, A)
-            "action_is_pad": torch.from_numpy(low["chunk_is_pad"][t]),
+            "action_is_pad": torch.from_numpy(is_pad),
             "episode_index": torch.from_numpy(low["episode_index"][t]),
             "frame_index": torch.from_numpy(low["frame_index"][t]),
         }
@@ -204,8 +211,10 @@ class PairsDataModule(L.LightningDataModule):
         in_memory: Literal["auto", "always", "never"] = "auto",
         in_memory_max_gb: float = 4.0,
         shuffle_seed: int | None = None,
+        end_padding: Literal["mask", "hold"] = "mask",
     ) -> None:
         super().__init__()
+        self.end_padding = end_padding
         if in_memory not in ("auto", "always", "never"):
             raise ValueError(f"in_memory: expected 'auto', 'always' or 'never', got {in_memory!r}")
         self.pairs_path = Path(pairs_path)
@@ -240,7 +249,11 @@ class PairsDataModule(L.LightningDataModule):
         self.train_episodes, self.val_episodes = train_eps, val_eps
         ends = self.cache.episode_ends
         make = lambda eps: PairsDataset(
-            self.pairs_path, frames_of(eps, ends), self.prev_cameras, cache=self.cache
+            self.pairs_path,
+            frames_of(eps, ends),
+            self.prev_cameras,
+            cache=self.cache,
+            end_padding=self.end_padding,
         )
         self.train_set, self.val_set = make(train_eps), make(val_eps)
 

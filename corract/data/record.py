@@ -51,6 +51,7 @@ class EpisodeTask:
     folder: str
     keep_failed: bool
     noise: NoiseConfig
+    feature_choice: str = "random"
 
 
 class JointNoise:
@@ -88,23 +89,29 @@ class JointNoise:
 
 
 def run_expert_episode(
-    scenario: str, seed: int, config: SimConfig, noise: NoiseConfig | None = None
+    scenario: str,
+    seed: int,
+    config: SimConfig,
+    noise: NoiseConfig | None = None,
+    feature_choice: str = "random",
 ) -> dict[str, Any]:
     """One expert episode in a fresh env: per-step observations and actions as arrays.
 
     With `noise` (std > 0) the env executes the expert's joint targets plus `JointNoise`; the
-    returned actions are always the expert's own.
+    returned actions are always the expert's own. `feature_choice`: which fin the expert takes
+    (`sim.expert.ExpertSettings`).
 
     Returns a dict with qpos/qvel/effort/action (T, D), images {cam: (T, H, W, 3)}, success,
     relaxed_success, the scenario spec and `perturbation` (T, joints), zero without noise.
     """
     import sim
-    from sim.expert import ScriptedExpert
+    from sim.expert import ExpertSettings, ScriptedExpert
 
+    settings = ExpertSettings(feature_choice=feature_choice)  # checks it before a world starts
     env = sim.make_env(scenario, seed=seed, config=config)
     try:
         obs, info = env.reset(seed=seed)
-        expert = ScriptedExpert.from_env(env, seed)  # the env's config and gripper range
+        expert = ScriptedExpert.from_env(env, seed, settings)  # the env's config, gripper range
         expert.reset(obs, info, seed=seed)
         steps: dict[str, list[np.ndarray]] = {"qpos": [], "qvel": [], "effort": [], "action": []}
         frames: dict[str, list[np.ndarray]] = {cam: [] for cam in config.cameras}
@@ -151,7 +158,7 @@ def run_expert_episode(
 def _record_one(task: EpisodeTask) -> dict[str, Any]:
     """Worker body: run episode `task.index` and write its file when kept."""
     t0 = time.perf_counter()
-    ep = run_expert_episode(task.scenario, task.seed, task.config, task.noise)
+    ep = run_expert_episode(task.scenario, task.seed, task.config, task.noise, task.feature_choice)
     kept = ep["success"] or task.keep_failed
     if kept:
         write_episode(
@@ -195,6 +202,7 @@ def record(
     progress: bool = True,
     episode_seconds: float | None = None,
     noise: NoiseConfig | None = None,
+    feature_choice: str = "random",
 ) -> dict[str, Any]:
     """Record `episodes` expert attempts into the folder `out` (replaced atomically).
 
@@ -209,6 +217,7 @@ def record(
         progress: show a progress bar.
         episode_seconds: override of `config.episode_seconds` (smoke runs).
         noise: DART noise on the executed joint targets (`data.record_noise`; none by default).
+        feature_choice: which fin the expert takes (`data.expert_feature`).
 
     Returns:
         The summary also written to `out/record_summary.json` (attempts, kept, dropped, per-episode
@@ -217,6 +226,9 @@ def record(
     """
     if episodes < 1 or workers < 1:
         raise ValueError(f"episodes and workers must be at least 1, got {episodes}, {workers}")
+    from sim.expert import ExpertSettings
+
+    ExpertSettings(feature_choice=feature_choice)  # a bad choice fails before anything is written
     if episode_seconds is not None:
         config = replace(config, episode_seconds=episode_seconds)
     t0 = time.perf_counter()
@@ -224,7 +236,14 @@ def record(
     with atomic_dir(out) as tmp:
         tasks = [
             EpisodeTask(
-                i, seed + i, scenario, config, str(tmp), keep_failed, noise or NoiseConfig()
+                i,
+                seed + i,
+                scenario,
+                config,
+                str(tmp),
+                keep_failed,
+                noise or NoiseConfig(),
+                feature_choice,
             )
             for i in range(episodes)
         ]
@@ -251,6 +270,7 @@ def record(
             "frames": sum(r["frames"] for r in rows if r["kept"]),
             "keep_failed": keep_failed,
             "noise": dataclasses.asdict(noise or NoiseConfig()),
+            "expert_feature": feature_choice,
             "episodes": [{k: v for k, v in r.items() if k != "seconds"} for r in rows],
         }
         (tmp / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")

@@ -52,6 +52,7 @@ def record_cmd(
         keep_failed=keep_failed if keep_failed is not None else p.data.keep_failed,
         episode_seconds=episode_seconds,
         noise=p.data.record_noise,
+        feature_choice=p.data.expert_feature,
     )
     typer.echo(
         f"recorded {summary['kept']} of {summary['attempts']} episodes "

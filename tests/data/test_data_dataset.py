@@ -61,6 +61,25 @@ def test_item_dtypes_and_empty_prev(pairs: Path) -> None:
         PairsDataset(pairs, indices=[10_000])
 
 
+def test_end_padding_hold_trains_on_the_repeated_last_action(
+    pairs: Path, lengths: tuple[int, ...]
+) -> None:
+    """ "hold": the steps past an episode's end stay the repeated last action and are not padding
+    (so the loss counts them); "mask" (the default) marks them. The datamodule passes it on."""
+    last = lengths[0] - 1  # the last frame of episode 0: every later chunk step is past its end
+    masked = PairsDataset(pairs, indices=[last])[0]
+    held = PairsDataset(pairs, indices=[last], end_padding="hold")[0]
+    assert masked["action_is_pad"].tolist() == [False] + [True] * (K - 1)
+    assert held["action_is_pad"].tolist() == [False] * K
+    torch.testing.assert_close(held["action"], masked["action"])
+    assert (held["action"] == held["action"][0]).all()  # the last action, repeated
+    dm = PairsDataModule(pairs, 4, 0.0, seed=0, num_workers=0, end_padding="hold")
+    batch = next(iter(dm.train_dataloader()))
+    assert not batch["action_is_pad"].any()
+    with pytest.raises(ValueError, match="end_padding"):
+        PairsDataset(pairs, end_padding="zero")
+
+
 def test_split_is_by_episode_and_seeded() -> None:
     a_train, a_val = split_episodes(20, 0.2, seed=1)
     _, b_val = split_episodes(20, 0.2, seed=1)

@@ -50,8 +50,8 @@ def test_failed_episodes_are_dropped_and_counted(tmp_path: Path, smoke_sim, monk
     number, so dropped episodes leave gaps; the summary lists them."""
     real = rec.run_expert_episode
 
-    def alternate(scenario, seed, config, noise=None):
-        ep = real(scenario, seed, config, noise)
+    def alternate(scenario, seed, config, noise=None, feature_choice="random"):
+        ep = real(scenario, seed, config, noise, feature_choice)
         ep["success"] = seed % 2 == 0
         return ep
 
@@ -71,6 +71,17 @@ def test_failed_episodes_are_dropped_and_counted(tmp_path: Path, smoke_sim, monk
     assert (summary["kept"], summary["dropped"]) == (2, [1])
     on_disk = json.loads((tmp_path / "eps" / rec.SUMMARY_NAME).read_text())
     assert on_disk["dropped"] == [1] and "seconds" not in on_disk
+
+
+def test_expert_feature_is_recorded_and_a_bad_one_writes_nothing(tmp_path: Path, smoke_sim) -> None:
+    kw = dict(seed=0, scenario="standard", config=smoke_sim, workers=1, progress=False)
+    kw["keep_failed"] = True  # half a second: the expert has not grasped yet
+    summary = rec.record(tmp_path / "eps", 1, episode_seconds=0.5, feature_choice="nearest", **kw)
+    on_disk = json.loads((tmp_path / "eps" / rec.SUMMARY_NAME).read_text())
+    assert summary["expert_feature"] == on_disk["expert_feature"] == "nearest"
+    with pytest.raises(ValueError, match="feature_choice: expected one of"):
+        rec.record(tmp_path / "bad", 1, feature_choice="left", **kw)
+    assert not (tmp_path / "bad").exists()
 
 
 def test_all_failed_writes_nothing(tmp_path: Path, smoke_sim, monkeypatch) -> None:

@@ -210,6 +210,25 @@ def test_expert_grasp_choice_is_seeded_and_multimodal() -> None:
         assert again.feature == picks[seed]
 
 
+def test_expert_nearest_choice_takes_the_fin_nearest_the_tool_whatever_the_seed() -> None:
+    from sim.expert import ExpertSettings
+    from sim.platform import HOME_Q
+
+    info = _synthetic_info(0.0, np.array([0.5, 0.0, 0.05]), 0.0, np.array([-0.01, 0.0]))
+    obs = {"qpos": np.append(HOME_Q, 0.07)}
+    nearest = ExpertSettings(feature_choice="nearest")
+    for fin in (0, 1):  # the tool starts a little toward one fin or the other
+        info["tcp_position"] = info["grasp_features"][fin, :3] * [1.0, 0.3, 1.0] + [0, 0, 0.2]
+        picks = set()
+        for seed in range(6):  # seeds that draw both fins at random (test above)
+            expert = ScriptedExpert(SimConfig(), seed=seed, settings=nearest)
+            expert.reset(obs, info)
+            picks.add(expert.feature)
+        assert picks == {fin}
+    with pytest.raises(ValueError, match="feature_choice"):
+        ExpertSettings(feature_choice="left")
+
+
 def test_expert_act_before_reset_is_an_error() -> None:
     with pytest.raises(RuntimeError, match="reset"):
         ScriptedExpert(SimConfig(), seed=0).act({}, {})

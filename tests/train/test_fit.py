@@ -227,3 +227,18 @@ def test_stages_under_one_dvc_process_share_the_pipeline_run(tmp_path):
     ]
     assert runs[0][0] == runs[0][1] and runs[0][0].startswith("dvc-")
     assert runs[1][0] == runs[1][1] and runs[1][0] != runs[0][0]
+
+
+def test_make_datamodule_serves_train_end_padding(smoke_params, pairs_path):
+    import dataclasses
+
+    from corract.train import make_datamodule
+
+    held = dataclasses.replace(
+        smoke_params, train=dataclasses.replace(smoke_params.train, end_padding="hold")
+    )
+    for params, any_pad in ((smoke_params, True), (held, False)):
+        dm = make_datamodule(params, pairs_path)
+        dm.setup()
+        pads = torch.cat([b["action_is_pad"] for b in dm.train_dataloader()])
+        assert bool(pads.any()) is any_pad, params.train.end_padding

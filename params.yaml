@@ -46,6 +46,7 @@ data:
     std: 0.01
     tau: 2.0
     release_tau: 0.3
+  expert_feature: nearest
   image_height: 48
   image_width: 64
   correlation_camera: global_front
@@ -153,6 +154,7 @@ train:
   eval_episodes: 4
   eval_scenario: standard
   eval_seed_offset: 50000
+  end_padding: hold
   recipe:
     act:
       optimizer: adamw

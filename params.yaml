@@ -154,7 +154,7 @@ train:
   eval_episodes: 4
   eval_scenario: standard
   eval_seed_offset: 50000
-  end_padding: hold
+  end_padding: mask
   recipe:
     act:
       optimizer: adamw

@@ -21,9 +21,9 @@ data:
   # successes against 3/50 on clean demonstrations, with the same recipe.
   record_noise: {std: 0.01, tau: 2.0, release_tau: 0.3}
   # The expert takes the fin nearest the tool, not one at random: one mode per start (README,
-  # "Which fin the expert takes"). With train.end_padding hold below, measured
-  # (results/nearest-hold/, corract, 50 test episodes of `standard`): 13/50 strict successes and
-  # 32 grasps against 7/50 and 24 with random fins and masked ends.
+  # "Which fin the expert takes"). Measured (results/nearest-hold/, corract, 50 test episodes
+  # of `standard`): 15/50 strict successes and 30 grasps against 7/50 and 24 with random fins.
+  # train.end_padding stays mask: hold as well gave 13/50, no gain.
   expert_feature: nearest
 train:
   epochs: 8
@@ -35,9 +35,6 @@ train:
   checkpoint_every_n_steps: 200
   eval_every_epochs: 2
   eval_episodes: 4
-  # Train on the chunk steps past a demonstration's end as holding still (README, "Chunk steps
-  # past a demonstration's end"); measured together with expert_feature nearest (above).
-  end_padding: hold
   # Departures from the reference recipes (tuned for runs of thousands of epochs; 8 epochs here
   # are about 1,750 optimizer steps at batch 32, models/<policy>.json):
   # - act, corract: lr 1e-4, not 1e-5, on all weights: the backbone trains from scratch (ACT's

@@ -51,7 +51,7 @@ class EpisodeTask:
     folder: str
     keep_failed: bool
     noise: NoiseConfig
-    feature_choice: str = "random"
+    expert: Any = None  # sim.expert.ExpertSettings (None: its defaults)
 
 
 class JointNoise:
@@ -93,25 +93,24 @@ def run_expert_episode(
     seed: int,
     config: SimConfig,
     noise: NoiseConfig | None = None,
-    feature_choice: str = "random",
+    expert: Any = None,
 ) -> dict[str, Any]:
     """One expert episode in a fresh env: per-step observations and actions as arrays.
 
     With `noise` (std > 0) the env executes the expert's joint targets plus `JointNoise`; the
-    returned actions are always the expert's own. `feature_choice`: which fin the expert takes
-    (`sim.expert.ExpertSettings`).
+    returned actions are always the expert's own. `expert`: the expert's `ExpertSettings`
+    (which fin it takes, ...; None: the defaults).
 
     Returns a dict with qpos/qvel/effort/action (T, D), images {cam: (T, H, W, 3)}, success,
     relaxed_success, the scenario spec and `perturbation` (T, joints), zero without noise.
     """
     import sim
-    from sim.expert import ExpertSettings, ScriptedExpert
+    from sim.expert import ScriptedExpert
 
-    settings = ExpertSettings(feature_choice=feature_choice)  # checks it before a world starts
     env = sim.make_env(scenario, seed=seed, config=config)
     try:
         obs, info = env.reset(seed=seed)
-        expert = ScriptedExpert.from_env(env, seed, settings)  # the env's config, gripper range
+        expert = ScriptedExpert.from_env(env, seed, expert)  # the env's config, gripper range
         expert.reset(obs, info, seed=seed)
         steps: dict[str, list[np.ndarray]] = {"qpos": [], "qvel": [], "effort": [], "action": []}
         frames: dict[str, list[np.ndarray]] = {cam: [] for cam in config.cameras}
@@ -158,7 +157,7 @@ def run_expert_episode(
 def _record_one(task: EpisodeTask) -> dict[str, Any]:
     """Worker body: run episode `task.index` and write its file when kept."""
     t0 = time.perf_counter()
-    ep = run_expert_episode(task.scenario, task.seed, task.config, task.noise, task.feature_choice)
+    ep = run_expert_episode(task.scenario, task.seed, task.config, task.noise, task.expert)
     kept = ep["success"] or task.keep_failed
     if kept:
         write_episode(
@@ -228,7 +227,7 @@ def record(
         raise ValueError(f"episodes and workers must be at least 1, got {episodes}, {workers}")
     from sim.expert import ExpertSettings
 
-    ExpertSettings(feature_choice=feature_choice)  # a bad choice fails before anything is written
+    expert = ExpertSettings(feature_choice=feature_choice)  # a bad one fails before any writing
     if episode_seconds is not None:
         config = replace(config, episode_seconds=episode_seconds)
     t0 = time.perf_counter()
@@ -243,7 +242,7 @@ def record(
                 str(tmp),
                 keep_failed,
                 noise or NoiseConfig(),
-                feature_choice,
+                expert,
             )
             for i in range(episodes)
         ]

@@ -50,8 +50,8 @@ def test_failed_episodes_are_dropped_and_counted(tmp_path: Path, smoke_sim, monk
     number, so dropped episodes leave gaps; the summary lists them."""
     real = rec.run_expert_episode
 
-    def alternate(scenario, seed, config, noise=None, feature_choice="random"):
-        ep = real(scenario, seed, config, noise, feature_choice)
+    def alternate(scenario, seed, config, noise=None, expert=None):
+        ep = real(scenario, seed, config, noise, expert)
         ep["success"] = seed % 2 == 0
         return ep
 

@@ -45,6 +45,9 @@ class EvalSpec:
     record: int = 1  # episodes whose camera frames are returned (videos)
     # execution settings (params' `inference`); None: the ones stored in the policy file
     inference: InferenceConfig | None = None
+    # the scripted expert's settings (sim.expert.ExpertSettings) when policy is "expert": the
+    # same fin rule as the demonstrations (`data.expert_feature`); None: the expert's defaults
+    expert: Any = None
 
     def episodes(self) -> list[tuple[int, int | None, int]]:
         """(index, cell, seed) of every episode, cells outermost."""
@@ -80,7 +83,7 @@ def _init_worker(spec: EvalSpec) -> None:
     env = sim.make_env(spec.scenario, config=spec.sim)
     dt = spec.sim.control_dt
     if spec.policy == "expert":
-        source: Any = ExpertSource(env)
+        source: Any = ExpertSource(env, spec.expert)
         executor = Executor(latency=latency_steps(spec.latency_ms, dt), aggregate=True)
     else:
         from corract.policies.io import load_policy

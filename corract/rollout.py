@@ -124,14 +124,15 @@ class ExpertSource:
 
     wants_info = True
 
-    def __init__(self, env: Any) -> None:
+    def __init__(self, env: Any, settings: Any = None) -> None:
         self.env = env
+        self.settings = settings  # sim.expert.ExpertSettings (None: its defaults)
         self.expert: Any = None
 
     def reset(self, obs: dict[str, Any], seed: int, info: dict | None = None) -> None:
         from sim.expert import ScriptedExpert
 
-        self.expert = ScriptedExpert.from_env(self.env, seed)
+        self.expert = ScriptedExpert.from_env(self.env, seed, self.settings)
         self.expert.reset(obs, info, seed=seed)
 
     def observe(self, obs: dict[str, Any]) -> None:

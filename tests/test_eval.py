@@ -362,3 +362,50 @@ def test_diffusion_policy_runs_its_queue_through_the_loop(smoke):
     # the arm held its start pose until the first chunk arrived at step 2
     np.testing.assert_array_equal(trace.actions[0], trace.qpos[0])
     np.testing.assert_array_equal(trace.actions[2], trace.chunks[0][1][2])
+
+
+@pytest.mark.parametrize("choice", ["random", "nearest"])
+def test_the_evaluated_expert_takes_the_demonstrations_fin_rule(tmp_path, monkeypatch, choice):
+    """`corract eval --policy expert` and `sim rollout` run the expert with data.expert_feature,
+    the rule the demonstrations were recorded with, so its row is the demonstrator's success."""
+    import sim
+    import sim.rollout
+    from corract import evaluate
+    from pipeline.commands import eval as eval_cmd
+
+    params = tmp_path / "params.yaml"
+    write_params(params, "smoke", [f"data.expert_feature={choice}"])
+    seen: dict = {}
+
+    def capture_spec(spec, workers, progress):
+        seen["spec"] = spec
+        raise RuntimeError("captured")  # stop before any episode runs
+
+    monkeypatch.setattr(eval_cmd, "_run_with_progress", capture_spec)
+    res = runner.invoke(
+        app,
+        [
+            "eval",
+            "--policy",
+            "expert",
+            "--params",
+            str(params),
+            "--no-track",
+            "--out",
+            str(tmp_path / "ev"),
+        ],
+    )
+    assert isinstance(res.exception, RuntimeError), res.output
+    evaluate._init_worker(seen["spec"])  # what every worker process builds
+    source, env = evaluate._WORKER["source"], evaluate._WORKER["env"]
+    obs, info = env.reset(seed=0)
+    source.reset(obs, 0, info)
+    assert source.expert.settings.feature_choice == choice
+
+    def capture_expert(make_env, make_expert, seeds, **kw):
+        seen["expert"] = make_expert(make_env(seeds[0]), seeds[0])
+        return []
+
+    monkeypatch.setattr(sim.rollout, "run_rollouts", capture_expert)
+    runner.invoke(app, ["sim", "rollout", "--params", str(params), "--json"])
+    assert seen["expert"].settings.feature_choice == choice

@@ -87,6 +87,7 @@ def run_eval(
     from corract.data.atomic import atomic_dir
     from corract.evaluate import EvalSpec, check_compatible, summarize
     from corract.policies.registry import registered_policies
+    from sim.expert import ExpertSettings
 
     known = sim.registered_scenarios()
     if scenario not in known:
@@ -131,6 +132,10 @@ def run_eval(
         keep_traces=params.eval.keep_traces,
         record=params.eval.videos,
         inference=params.inference,
+        # the demonstrations' fin rule, so the expert's row is the demonstrator's own success
+        expert=ExpertSettings(feature_choice=params.data.expert_feature)
+        if policy == "expert"
+        else None,
     )
     train_run = None
     if policy != "expert":  # fail here, before any worker starts or anything is written

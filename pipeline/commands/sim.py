@@ -87,7 +87,7 @@ def rollout(
 
     import sim
     from corract.compose import params_from_cli
-    from sim.expert import ScriptedExpert
+    from sim.expert import ExpertSettings, ScriptedExpert
     from sim.rollout import run_rollouts, summarize, write_video
 
     _check_choices(policy, scenario)
@@ -99,6 +99,7 @@ def rollout(
     err = Console(stderr=True)
     seeds = [seed + i for i in range(episodes)]
     record = "none" if video is None else ("all" if video_all else "first")
+    expert = ExpertSettings(feature_choice=params.data.expert_feature)  # the demonstrations' rule
 
     with (
         stdout_to_stderr(),
@@ -122,7 +123,7 @@ def rollout(
 
         results = run_rollouts(
             lambda s: sim.make_env(scenario, seed=s, config=cfg, **cell_arg),
-            lambda env, s: ScriptedExpert.from_env(env, seed=s),
+            lambda env, s: ScriptedExpert.from_env(env, seed=s, settings=expert),
             seeds,
             record=record,
             progress=tick,

@@ -2,9 +2,12 @@
 
 MLflow (the `train-<policy>-<profile>-s<seed>` runs of experiment "corract"): the step losses
 (`train/loss_step`), the validation loss (`val/loss`) and, when training evaluated closed-loop
-(`train.eval_every_epochs`), `eval/success`, each against the optimizer step. The newest run of a
-policy for the profile wins, a finished one before an unfinished one. Without a tracking store
-(or runs), models/<policy>.json gives the final values only.
+(`train.eval_every_epochs`), `eval/success`, each against the optimizer step. The run that made
+models/<policy>.ckpt (its `mlflow_run_id`) is the one shown; without that id (a policy file
+trained untracked or elsewhere), the newest run of the policy for the profile, a finished one
+before an unfinished one. A store holds many runs of one policy once a user trains variants, so
+"newest" alone would plot a variant against the pipeline's model. Without a tracking store (or
+runs), models/<policy>.json gives the final values only.
 """
 
 from __future__ import annotations
@@ -41,8 +44,14 @@ def _store_exists(uri: str) -> bool:
     return db is None or db.is_file()  # a server: ask it
 
 
-def from_mlflow(uri: str, profile: str | None, experiment: str = "corract") -> Curves:
-    """The newest training run per policy (for `profile`, if given) and its metric histories."""
+def from_mlflow(
+    uri: str,
+    profile: str | None,
+    experiment: str = "corract",
+    run_ids: dict[str, str] | None = None,
+) -> Curves:
+    """Each policy's training run and its metric histories: `run_ids[policy]` where given and
+    in the store, else the newest run of the policy (for `profile`, if given)."""
     import mlflow
     from mlflow import MlflowClient
 
@@ -60,12 +69,17 @@ def from_mlflow(uri: str, profile: str | None, experiment: str = "corract") -> C
     )
     if df.empty or "params.policy_name" not in df:
         return curves
+    run_ids = run_ids or {}
+    made = df[df["run_id"].isin(set(run_ids.values()))]  # whatever their profile
     if profile and "params.profile" in df:
         df = df[df["params.profile"] == profile]
     df = df.assign(_finished=df["status"] == "FINISHED")
     df = df.sort_values(["_finished", "start_time"], ascending=False)
-    for policy in policy_order(set(df["params.policy_name"].dropna())):
-        row = df[df["params.policy_name"] == policy].iloc[0]
+    for policy in policy_order(
+        set(df["params.policy_name"].dropna()) | set(made["params.policy_name"])
+    ):
+        own = made[made["run_id"] == run_ids.get(policy)]
+        row = own.iloc[0] if len(own) else df[df["params.policy_name"] == policy].iloc[0]
         curves.runs[policy] = f"{row['tags.mlflow.runName']} ({row['run_id']}, {row['status']})"
         for key, name in SERIES.items():
             hist = client.get_metric_history(row["run_id"], key)
@@ -91,8 +105,27 @@ def from_models(models_dir: Path) -> dict[str, dict[str, Any]]:
     return out
 
 
+def run_ids_of(models_dir: Path) -> dict[str, str]:
+    """policy -> the MLflow run id stored in models/<policy>.ckpt (where it has one)."""
+    from corract.torchio import load_weights_only
+
+    ids = {}
+    for ckpt in sorted(models_dir.glob("*.ckpt")) if models_dir.is_dir() else []:
+        try:
+            extra = load_weights_only(ckpt, "policy file").get("extra") or {}
+        except (ValueError, AttributeError):
+            continue  # not a policy file: its curves fall back to the newest run
+        if extra.get("mlflow_run_id"):
+            ids[ckpt.stem] = str(extra["mlflow_run_id"])
+    return ids
+
+
 def load_curves(uri: str | None, profile: str | None, models_dir: Path) -> Curves:
-    curves = from_mlflow(uri, profile) if uri else Curves("no tracking URI (--no-mlflow)")
+    curves = (
+        from_mlflow(uri, profile, run_ids=run_ids_of(models_dir))
+        if uri
+        else Curves("no tracking URI (--no-mlflow)")
+    )
     curves.finals = from_models(models_dir)
     if curves.finals:
         curves.source += f"; final values from {models_dir}/<policy>.json"

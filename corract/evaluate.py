@@ -190,6 +190,11 @@ def episode_row(
         alpha[1:-1] = (targets[2:, :6] - 2 * targets[1:-1, :6] + targets[:-2, :6]) / dt**2
     grasped = np.array(trace.grasped, bool)
     first = int(np.argmax(grasped)) if grasped.any() else None
+    stopped = bool(info["grasped"] and info["target_speed"] < cfg.rest_speed)
+    # the episode ends in a rest of the last n steps (grasped, below rest speed): time from the
+    # first grasp to that rest's first step; the expert brakes for ExpertSettings.brake_seconds
+    n_rest = round(float(info["at_rest_seconds"]) / dt)
+    settle = (trace.steps - n_rest - first) * dt if stopped and first is not None else np.nan
     joint_chunks = [(t, c[:, :6]) for t, c in trace.chunks]
     div_q, _ = cluster_divergence(joint_chunks, trace.steps)
     ee_chunks = [(t, tool_points(c)) for t, c in joint_chunks] if len(trace.chunks) else []
@@ -204,9 +209,10 @@ def episode_row(
         "relaxed_success": bool(info["relaxed_success"]),
         "grasped": bool(info["grasped"]),
         "ever_grasped": bool(grasped.any()),
-        "stopped": bool(info["grasped"] and info["target_speed"] < cfg.rest_speed),
+        "stopped": stopped,
         "target_lost": bool(info["target_lost"]),
         "time_to_grasp": float((first + 1) * dt) if first is not None else float("nan"),
+        "time_to_rest": float(settle),
         "episode_seconds": float(trace.steps * dt),
         "control_hz": float(cfg.control_hz),
         "divergence_joint": div_q,
@@ -299,6 +305,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     for key in rows[0]:
         if key.startswith(("masd_", "rms_jerk_", "peak_", "divergence_")) or key in (
             "time_to_grasp",
+            "time_to_rest",
             "episode_seconds",
         ):
             vals = np.array([r[key] for r in rows], float)

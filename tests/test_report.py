@@ -77,6 +77,7 @@ def _trace(rng: np.random.Generator, noise: float, success: bool, relaxed: bool,
         "relaxed_success": relaxed,
         "grasped": relaxed,
         "target_speed": 0.0 if relaxed else 0.01,
+        "at_rest_seconds": 0.5 if relaxed else 0.0,  # the last 5 steps
         "target_lost": False,
         "masd": dict(zip(JOINT_NAMES[:6], masd, strict=True)),
         "rms_jerk": dict(zip(JOINT_NAMES[:6], jerk, strict=True)),
@@ -509,3 +510,17 @@ def test_learning_curves_follow_the_run_that_made_the_policy_file(tmp_path):
     curves = load_curves(uri, "cpu", models)
     assert curves.series["corract"]["val_loss"][1].tolist() == [0.5]
     assert ids["model"] in curves.runs["corract"]
+
+
+def test_an_episode_row_times_the_grasp_and_the_rest_after_it(model):
+    """Grasped from step 21 (2.1 s), at rest for the last 5 of 30 steps: rest after 0.5 s."""
+    spec = EvalSpec("act", None, "standard", (None,), (0,), SimConfig(), 1, 0.0)
+    rng = np.random.default_rng(0)
+    row, _ = episode_row(spec, _trace(rng, 0.0, True, True, [0.01] * 6, [1.0] * 6), model, None, 0)
+    assert row["stopped"] and row["time_to_grasp"] == pytest.approx(2.1)
+    assert row["time_to_rest"] == pytest.approx(0.5)
+    row, _ = episode_row(
+        spec, _trace(rng, 0.0, False, False, [0.01] * 6, [1.0] * 6), model, None, 0
+    )
+    assert not row["stopped"] and math.isnan(row["time_to_rest"])
+    assert summarize([row])["mean_time_to_rest"] is None  # no episode came to rest

@@ -78,3 +78,11 @@ def load_policy(path: str | os.PathLike, map_location: Any = "cpu") -> Policy:
     policy = policy_from_payload(payload, str(path), map_location)
     policy.eval()
     return policy
+
+
+def training_run_id(path: str | os.PathLike) -> str | None:
+    """The MLflow run id `corract train run` stored in a policy file (None: trained untracked)."""
+    payload = load_weights_only(path, "policy file")
+    extra = (payload.get("extra") if isinstance(payload, dict) else None) or {}
+    run_id = extra.get("mlflow_run_id")
+    return str(run_id) if run_id else None

@@ -107,16 +107,16 @@ def from_models(models_dir: Path) -> dict[str, dict[str, Any]]:
 
 def run_ids_of(models_dir: Path) -> dict[str, str]:
     """policy -> the MLflow run id stored in models/<policy>.ckpt (where it has one)."""
-    from corract.torchio import load_weights_only
+    from corract.policies.io import training_run_id
 
     ids = {}
     for ckpt in sorted(models_dir.glob("*.ckpt")) if models_dir.is_dir() else []:
         try:
-            extra = load_weights_only(ckpt, "policy file").get("extra") or {}
-        except (ValueError, AttributeError):
-            continue  # not a policy file: its curves fall back to the newest run
-        if extra.get("mlflow_run_id"):
-            ids[ckpt.stem] = str(extra["mlflow_run_id"])
+            run_id = training_run_id(ckpt)
+        except ValueError:
+            continue  # not a torch file: its curves fall back to the newest run
+        if run_id:
+            ids[ckpt.stem] = run_id
     return ids
 
 

@@ -139,13 +139,10 @@ def run_eval(
     )
     train_run = None
     if policy != "expert":  # fail here, before any worker starts or anything is written
-        from corract.policies.io import load_policy
-        from corract.torchio import load_weights_only
+        from corract.policies.io import load_policy, training_run_id
 
         check_compatible(load_policy(checkpoint), spec)
-        train_run = (load_weights_only(checkpoint, "policy file").get("extra") or {}).get(
-            "mlflow_run_id"
-        )
+        train_run = training_run_id(checkpoint)
 
     runner_spec = None
     if runner != "local":

@@ -51,6 +51,7 @@ stages:
       - data.keep_failed
       - data.record_noise
       - data.expert_feature
+      - data.expert_brake_seconds
       - seed
     outs:
       - data/episodes

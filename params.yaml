@@ -47,6 +47,7 @@ data:
     tau: 2.0
     release_tau: 0.3
   expert_feature: nearest
+  expert_brake_seconds: 3.0
   image_height: 48
   image_width: 64
   correlation_camera: global_front

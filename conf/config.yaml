@@ -52,6 +52,8 @@ data:
   # which of the target's two fins the expert takes: random (per episode seed: two modes in the
   # demonstrations) or nearest (to the tool at the start: one rule the images show)
   expert_feature: random
+  # seconds over which the expert brings the held target to rest after the grasp
+  expert_brake_seconds: 3.0
   image_height: 96
   image_width: 128
   correlation_camera: global_front

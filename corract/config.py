@@ -63,6 +63,9 @@ class DataConfig:
     # which fin the expert takes (sim.expert.ExpertSettings.feature_choice): "random" per episode
     # seed (two modes in the demonstrations) or "nearest" to the tool at the start (one rule)
     expert_feature: Literal["random", "nearest"] = "random"
+    # seconds over which the expert brings the held target to rest after the grasp
+    # (sim.expert.ExpertSettings.brake_seconds)
+    expert_brake_seconds: float = 3.0
     image_height: int = 96  # training resolution (frames are resized in the pairs stage)
     image_width: int = 128
     # camera names come from the episode store (any names: a real robot's `cam_high`, ...);
@@ -98,6 +101,10 @@ class DataConfig:
             raise ValueError("pair_gap must be at least 1")
         if self.chunk_size < 1:
             raise ValueError("chunk_size must be at least 1")
+        if not self.expert_brake_seconds > 0:
+            raise ValueError(
+                f"expert_brake_seconds: expected seconds > 0, got {self.expert_brake_seconds}"
+            )
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError("val_fraction must be in [0, 1)")
         if self.image_height < 16 or self.image_width < 16:

@@ -46,7 +46,8 @@ class EvalSpec:
     # execution settings (params' `inference`); None: the ones stored in the policy file
     inference: InferenceConfig | None = None
     # the scripted expert's settings (sim.expert.ExpertSettings) when policy is "expert": the
-    # same fin rule as the demonstrations (`data.expert_feature`); None: the expert's defaults
+    # same fin rule and brake as the demonstrations (`corract.data.record.expert_settings`);
+    # None: its defaults
     expert: Any = None
 
     def episodes(self) -> list[tuple[int, int | None, int]]:

@@ -366,15 +366,18 @@ def test_diffusion_policy_runs_its_queue_through_the_loop(smoke):
 
 @pytest.mark.parametrize("choice", ["random", "nearest"])
 def test_the_evaluated_expert_takes_the_demonstrations_fin_rule(tmp_path, monkeypatch, choice):
-    """`corract eval --policy expert` and `sim rollout` run the expert with data.expert_feature,
-    the rule the demonstrations were recorded with, so its row is the demonstrator's success."""
+    """`corract eval --policy expert` and `sim rollout` run the expert with data.expert_feature
+    and data.expert_brake_seconds, as the demonstrations were recorded, so its row is the
+    demonstrator's success."""
     import sim
     import sim.rollout
     from corract import evaluate
     from pipeline.commands import eval as eval_cmd
 
     params = tmp_path / "params.yaml"
-    write_params(params, "smoke", [f"data.expert_feature={choice}"])
+    write_params(
+        params, "smoke", [f"data.expert_feature={choice}", "data.expert_brake_seconds=1.5"]
+    )
     seen: dict = {}
 
     def capture_spec(spec, workers, progress):
@@ -401,6 +404,7 @@ def test_the_evaluated_expert_takes_the_demonstrations_fin_rule(tmp_path, monkey
     obs, info = env.reset(seed=0)
     source.reset(obs, 0, info)
     assert source.expert.settings.feature_choice == choice
+    assert source.expert.settings.brake_seconds == 1.5
 
     def capture_expert(make_env, make_expert, seeds, **kw):
         seen["expert"] = make_expert(make_env(seeds[0]), seeds[0])
@@ -409,3 +413,4 @@ def test_the_evaluated_expert_takes_the_demonstrations_fin_rule(tmp_path, monkey
     monkeypatch.setattr(sim.rollout, "run_rollouts", capture_expert)
     runner.invoke(app, ["sim", "rollout", "--params", str(params), "--json"])
     assert seen["expert"].settings.feature_choice == choice
+    assert seen["expert"].settings.brake_seconds == 1.5

@@ -27,15 +27,18 @@ import os
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
 
-from corract.config import NoiseConfig
+from corract.config import DataConfig, NoiseConfig
 from corract.data.atomic import atomic_dir
 from corract.data.episode import episode_name, write_episode
 from sim.config import JOINT_NAMES, SimConfig
+
+if TYPE_CHECKING:
+    from sim.expert import ExpertSettings
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +54,7 @@ class EpisodeTask:
     folder: str
     keep_failed: bool
     noise: NoiseConfig
-    expert: Any = None  # sim.expert.ExpertSettings (None: its defaults)
+    expert: ExpertSettings | None = None  # None: its defaults
 
 
 class JointNoise:
@@ -190,6 +193,16 @@ def _record_one(task: EpisodeTask) -> dict[str, Any]:
     }
 
 
+def expert_settings(data: DataConfig) -> ExpertSettings:
+    """The scripted expert the demonstrations are recorded with (params' `data.expert_*`), also
+    the one `corract eval --policy expert` and `sim rollout` run."""
+    from sim.expert import ExpertSettings
+
+    return ExpertSettings(
+        feature_choice=data.expert_feature, brake_seconds=data.expert_brake_seconds
+    )
+
+
 def record(
     out: str | os.PathLike,
     episodes: int,
@@ -201,7 +214,7 @@ def record(
     progress: bool = True,
     episode_seconds: float | None = None,
     noise: NoiseConfig | None = None,
-    feature_choice: str = "random",
+    expert: ExpertSettings | None = None,
 ) -> dict[str, Any]:
     """Record `episodes` expert attempts into the folder `out` (replaced atomically).
 
@@ -216,7 +229,8 @@ def record(
         progress: show a progress bar.
         episode_seconds: override of `config.episode_seconds` (smoke runs).
         noise: DART noise on the executed joint targets (`data.record_noise`; none by default).
-        feature_choice: which fin the expert takes (`data.expert_feature`).
+        expert: the scripted expert's settings (`expert_settings`: its fin rule and brake);
+            None: its defaults.
 
     Returns:
         The summary also written to `out/record_summary.json` (attempts, kept, dropped, per-episode
@@ -225,9 +239,9 @@ def record(
     """
     if episodes < 1 or workers < 1:
         raise ValueError(f"episodes and workers must be at least 1, got {episodes}, {workers}")
-    from sim.expert import ExpertSettings
+    from sim.expert import ExpertSettings  # lazily: importing this module stays free of pybullet
 
-    expert = ExpertSettings(feature_choice=feature_choice)  # a bad one fails before any writing
+    expert = expert or ExpertSettings()
     if episode_seconds is not None:
         config = replace(config, episode_seconds=episode_seconds)
     t0 = time.perf_counter()
@@ -269,7 +283,8 @@ def record(
             "frames": sum(r["frames"] for r in rows if r["kept"]),
             "keep_failed": keep_failed,
             "noise": dataclasses.asdict(noise or NoiseConfig()),
-            "expert_feature": feature_choice,
+            "expert_feature": expert.feature_choice,
+            "expert_brake_seconds": expert.brake_seconds,
             "episodes": [{k: v for k, v in r.items() if k != "seconds"} for r in rows],
         }
         (tmp / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")

@@ -38,7 +38,7 @@ def record_cmd(
     """Run the scripted expert; one ACT-layout HDF5 file per kept episode (episode_{i:06d}.hdf5,
     i = attempt number, seed + i; dropped failures leave gaps, listed in record_summary.json)."""
     from corract.compose import params_from_cli
-    from corract.data.record import record
+    from corract.data.record import expert_settings, record
 
     _setup_logging()
     p = params_from_cli(params_file, profile)
@@ -52,7 +52,7 @@ def record_cmd(
         keep_failed=keep_failed if keep_failed is not None else p.data.keep_failed,
         episode_seconds=episode_seconds,
         noise=p.data.record_noise,
-        feature_choice=p.data.expert_feature,
+        expert=expert_settings(p.data),
     )
     typer.echo(
         f"recorded {summary['kept']} of {summary['attempts']} episodes "

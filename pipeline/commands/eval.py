@@ -85,9 +85,9 @@ def run_eval(
     """
     import sim
     from corract.data.atomic import atomic_dir
+    from corract.data.record import expert_settings
     from corract.evaluate import EvalSpec, check_compatible, summarize
     from corract.policies.registry import registered_policies
-    from sim.expert import ExpertSettings
 
     known = sim.registered_scenarios()
     if scenario not in known:
@@ -133,9 +133,7 @@ def run_eval(
         record=params.eval.videos,
         inference=params.inference,
         # the demonstrations' fin rule, so the expert's row is the demonstrator's own success
-        expert=ExpertSettings(feature_choice=params.data.expert_feature)
-        if policy == "expert"
-        else None,
+        expert=expert_settings(params.data) if policy == "expert" else None,
     )
     train_run = None
     if policy != "expert":  # fail here, before any worker starts or anything is written

@@ -87,7 +87,8 @@ def rollout(
 
     import sim
     from corract.compose import params_from_cli
-    from sim.expert import ExpertSettings, ScriptedExpert
+    from corract.data.record import expert_settings
+    from sim.expert import ScriptedExpert
     from sim.rollout import run_rollouts, summarize, write_video
 
     _check_choices(policy, scenario)
@@ -99,7 +100,7 @@ def rollout(
     err = Console(stderr=True)
     seeds = [seed + i for i in range(episodes)]
     record = "none" if video is None else ("all" if video_all else "first")
-    expert = ExpertSettings(feature_choice=params.data.expert_feature)  # the demonstrations' rule
+    expert = expert_settings(params.data)  # the demonstrations' fin rule and brake
 
     with (
         stdout_to_stderr(),

@@ -11,7 +11,7 @@ import pytest
 
 import corract.data.record as rec
 from corract.compose import compose_params
-from corract.config import NoiseConfig
+from corract.config import DataConfig, NoiseConfig
 from corract.data import read_episode
 from corract.data.ingest import ingest, open_store
 
@@ -73,15 +73,16 @@ def test_failed_episodes_are_dropped_and_counted(tmp_path: Path, smoke_sim, monk
     assert on_disk["dropped"] == [1] and "seconds" not in on_disk
 
 
-def test_expert_feature_is_recorded_and_a_bad_one_writes_nothing(tmp_path: Path, smoke_sim) -> None:
+def test_the_experts_fin_rule_and_brake_are_recorded(tmp_path: Path, smoke_sim) -> None:
     kw = dict(seed=0, scenario="standard", config=smoke_sim, workers=1, progress=False)
     kw["keep_failed"] = True  # half a second: the expert has not grasped yet
-    summary = rec.record(tmp_path / "eps", 1, episode_seconds=0.5, feature_choice="nearest", **kw)
+    expert = rec.expert_settings(DataConfig(expert_feature="nearest", expert_brake_seconds=1.5))
+    summary = rec.record(tmp_path / "eps", 1, episode_seconds=0.5, expert=expert, **kw)
     on_disk = json.loads((tmp_path / "eps" / rec.SUMMARY_NAME).read_text())
     assert summary["expert_feature"] == on_disk["expert_feature"] == "nearest"
-    with pytest.raises(ValueError, match="feature_choice: expected one of"):
-        rec.record(tmp_path / "bad", 1, feature_choice="left", **kw)
-    assert not (tmp_path / "bad").exists()
+    assert summary["expert_brake_seconds"] == on_disk["expert_brake_seconds"] == 1.5
+    with pytest.raises(ValueError, match="expert_brake_seconds: expected seconds > 0"):
+        DataConfig(expert_brake_seconds=0.0)
 
 
 def test_all_failed_writes_nothing(tmp_path: Path, smoke_sim, monkeypatch) -> None:

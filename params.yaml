@@ -78,6 +78,7 @@ policy:
     query_pos: fixed
     relative_dims: []
     state_velocity: false
+    state_effort: []
   corract:
     d_model: 128
     dim_feedforward: 512
@@ -96,6 +97,7 @@ policy:
     query_pos: fixed
     relative_dims: []
     state_velocity: false
+    state_effort: []
     n_cost_latents: 2
     n_cost_blocks: 3
     cost_scale: true

@@ -90,6 +90,9 @@ policy:
     relative_dims: []
     # true: the proprio token also reads the step qpos_t - qpos_{t-gap}; false: qpos only (ACT)
     state_velocity: false
+    # dims of the efforts the proprio token also reads (J1..J6 torques, then the finger force:
+    # 6); []: none (ACT)
+    state_effort: []
   corract:
     <<: *act_paper
     n_cost_latents: 2

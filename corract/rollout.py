@@ -113,6 +113,8 @@ class PolicySource:
             "prev_qpos": torch.from_numpy(np.asarray(prev["qpos"], np.float32))[None],
             "images": self._images(obs, self.cameras),
         }
+        if "effort" in obs:
+            batch["effort"] = torch.from_numpy(np.asarray(obs["effort"], np.float32))[None]
         if self.prev_cameras:
             batch["prev_images"] = self._images(prev, self.prev_cameras)
         chunk = self.policy.predict_action_chunk(batch)  # (1, k, D)

@@ -9,6 +9,7 @@ images        {cam: uint8 (3, H, W)} at t, every camera
 prev_images   {cam: uint8 (3, H, W)} at t - gap, cameras in prev_cameras
 action        float32 (k, A)      a_t .. a_{t+k-1}; past the episode end the last action repeats
 action_is_pad bool (k,)           True past the episode end (all False with end_padding "hold")
+effort        float32 (E,)        joint and finger efforts at t (when the cache has them)
 episode_index, frame_index  int64
 ```
 
@@ -63,6 +64,8 @@ class PairsCache:
         self.attrs: dict[str, Any] = dict(group.attrs)
         self.cameras: tuple[str, ...] = tuple(self.attrs["cameras"])
         self.low = {name: group[name][:] for name in _LOWDIM}
+        if "effort" in group:  # optional: stores without efforts give caches without them
+            self.low["effort"] = group["effort"][:]
         self.episode_ends = group["meta/episode_ends"][:]
         self.in_memory = in_memory
         self._frames: dict[str, Any] = {}
@@ -153,7 +156,7 @@ class PairsDataset(Dataset):
         is_pad = low["chunk_is_pad"][t]  # (B, k)
         if self.hold_end:  # the repeated last action is a target like any other
             is_pad = np.zeros_like(is_pad)
-        return {
+        batch = {
             "qpos": torch.from_numpy(low["qpos"][t]),
             "prev_qpos": torch.from_numpy(low["qpos"][prev]),
             "images": {cam: _chw(c.frames(cam, t)) for cam in c.cameras},
@@ -163,6 +166,9 @@ class PairsDataset(Dataset):
             "episode_index": torch.from_numpy(low["episode_index"][t]),
             "frame_index": torch.from_numpy(low["frame_index"][t]),
         }
+        if "effort" in low:
+            batch["effort"] = torch.from_numpy(low["effort"][t])  # (B, E)
+        return batch
 
     def __getitems__(self, positions: Sequence[int]) -> list[dict[str, Any]]:
         """Batched fetch (used by DataLoader): one gather per array, then split per sample."""

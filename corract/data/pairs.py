@@ -17,6 +17,8 @@ PAIRS.zarr/
                                          (j < k, not padded): policies with `relative_dims`
   stats/qstep_{mean,std}                 float32, of qpos_t - qpos_{t-gap} over every frame:
                                          policies with `state_velocity`
+  effort (N, E), stats/effort_{mean,std} float32, when the store has efforts: policies with
+                                         `state_effort` (std clipped >= data.std_min)
   attrs: format, source_store, store_fingerprint, image sizes, correlation_camera, pair_gap,
          chunk_size, fps, cameras, joint_names, scenarios, std_min, ...
 ```
@@ -59,6 +61,7 @@ STATS_KEYS = ("qpos_mean", "qpos_std", "action_mean", "action_std")
 LIMIT_KEYS = ("qpos_min", "qpos_max", "action_min", "action_max")
 DELTA_KEYS = ("delta_mean", "delta_std", "delta_min", "delta_max")
 STEP_KEYS = ("qstep_mean", "qstep_std")
+EFFORT_KEYS = ("effort_mean", "effort_std")
 # Floor on the qstep std. ACT's 0.01 floor would bury the signal: a held target drifting at
 # 5 mm/s moves the joints about 0.001 rad a step at 10 Hz. This floor only guards constant dims.
 STEP_STD_MIN = 1e-6
@@ -236,6 +239,15 @@ def build_pairs(
         qpos, action, idx["chunk_index"], idx["chunk_is_pad"], cfg.std_min, stats
     )
     stats |= compute_step_stats(qpos, idx["prev_index"])
+    # joint and finger efforts: optional in a store (foreign recordings may lack them)
+    effort = src["data/effort"][:] if "data/effort" in src else None
+    if effort is not None:
+        stats |= {
+            "effort_mean": effort.mean(0, dtype=np.float64).astype(np.float32),
+            "effort_std": np.clip(effort.std(0, dtype=np.float64), cfg.std_min, None).astype(
+                np.float32
+            ),
+        }
     h, w = cfg.image_height, cfg.image_width
 
     out = Path(out)
@@ -243,6 +255,8 @@ def build_pairs(
         root = zarr.open_group(str(tmp), mode="w", zarr_format=3)
         write_lowdim(root, "qpos", qpos)
         write_lowdim(root, "action", action)
+        if effort is not None:
+            write_lowdim(root, "effort", effort)
         for name, arr in idx.items():
             write_lowdim(root, name, arr)
         write_lowdim(root, "meta/episode_ends", ends.astype(np.int64))
@@ -294,11 +308,12 @@ def open_pairs(path: str | os.PathLike) -> zarr.Group:
 
 def load_stats(pairs_path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Normalisation statistics stored with a pair cache (float32): qpos/action mean and std, and
-    min, max, the delta and the qstep statistics where the cache has them.
+    min, max, the delta, qstep and effort statistics where the cache has them.
 
     A cache built before min/max (or the delta or qstep statistics) were stored has only mean
     and std: it still loads (absolute ACT and corract need nothing else); Diffusion Policy, or a
-    policy with `relative_dims` or `state_velocity`, then refuses it with an error saying to
+    policy with `relative_dims`, `state_velocity` or `state_effort`, then refuses it with an
+    error saying to
     rebuild it (`corract data pairs`).
     A cache without mean or std is not a pair cache: a clear error.
     """
@@ -309,6 +324,6 @@ def load_stats(pairs_path: str | os.PathLike) -> dict[str, np.ndarray]:
             f"{pairs_path}: stats: missing {missing}; rebuild it with `corract data pairs`"
         )
     keys = STATS_KEYS + tuple(
-        k for k in LIMIT_KEYS + DELTA_KEYS + STEP_KEYS if f"stats/{k}" in group
+        k for k in LIMIT_KEYS + DELTA_KEYS + STEP_KEYS + EFFORT_KEYS if f"stats/{k}" in group
     )
     return {key: group[f"stats/{key}"][:] for key in keys}

@@ -15,6 +15,11 @@ State velocity (`config.state_velocity`, ACT and corract): the state input is qp
 qpos_t - qpos_{t-gap} (from `prev_qpos`, edge-padded at the episode start as the previous frame
 is), the step normalised by the pair cache's `qstep_*` statistics. A policy whose targets are
 offsets cannot hold still without seeing that the arm still moves.
+
+State effort (`config.state_effort`, ACT and corract): the listed dims of `effort` (B, E), the
+joint torques and the finger force a PIPER reports, normalised by the pair cache's `effort_*`
+statistics, follow qpos (and the step) in the state. The finger force says whether the gripper
+holds the fin, which its opening alone barely shows (20.1 mm on the fin, 27 mm just before).
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 STAT_KEYS = ("qpos_mean", "qpos_std", "action_mean", "action_std")
 DELTA_STAT_KEYS = ("delta_mean", "delta_std")
 STEP_STAT_KEYS = ("qstep_mean", "qstep_std")
+EFFORT_STAT_KEYS = ("effort_mean", "effort_std")
 
 
 @dataclass(frozen=True)
@@ -171,6 +177,20 @@ class Policy(nn.Module):
             need_stats(stats, STEP_STAT_KEYS, "state_velocity", "qpos_t - qpos_{t-gap}")
             self.register_buffer("qstep_mean", _stat(stats, "qstep_mean", f.state_dim, 0.0))
             self.register_buffer("qstep_std", _stat(stats, "qstep_std", f.state_dim, 1.0))
+        self.state_effort = tuple(int(d) for d in getattr(config, "state_effort", ()) or ())
+        if self.state_effort:
+            what = "the efforts (a cache of a store that has them)"
+            need_stats(stats, EFFORT_STAT_KEYS, "state_effort", what)
+            n = len(stats["effort_mean"]) if stats is not None else max(self.state_effort) + 1
+            if len(set(self.state_effort)) != len(self.state_effort) or not all(
+                0 <= d < n for d in self.state_effort
+            ):
+                raise ValueError(
+                    f"state_effort: expected distinct dims in [0, {n}) (the efforts' dims), "
+                    f"got {list(self.state_effort)}"
+                )
+            self.register_buffer("effort_mean", _stat(stats, "effort_mean", n, 0.0))  # (E,)
+            self.register_buffer("effort_std", _stat(stats, "effort_std", n, 1.0))
         self.register_buffer(
             "img_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False
         )
@@ -194,6 +214,7 @@ class Policy(nn.Module):
     def stats(self) -> dict[str, list[float]]:
         keys = STAT_KEYS + (DELTA_STAT_KEYS if self.relative_dims else ())
         keys += STEP_STAT_KEYS if self.state_velocity else ()
+        keys += EFFORT_STAT_KEYS if self.state_effort else ()
         return {k: getattr(self, k).tolist() for k in keys}
 
     def norm_qpos(self, q: Tensor) -> Tensor:
@@ -201,18 +222,24 @@ class Policy(nn.Module):
 
     @property
     def state_input_dim(self) -> int:
-        """Width of `state_input`: D, or 2 D with `state_velocity`."""
-        return self.features.state_dim * (2 if self.state_velocity else 1)
+        """Width of `state_input`: D (2 D with `state_velocity`) plus len(state_effort)."""
+        return self.features.state_dim * (2 if self.state_velocity else 1) + len(self.state_effort)
 
     def state_input(self, obs: dict[str, Any]) -> Tensor:
-        """The normalised state (B, state_input_dim): qpos, then the step since t - gap."""
-        q = self.norm_qpos(obs["qpos"])
-        if not self.state_velocity:
-            return q
-        if "prev_qpos" not in obs:
-            raise KeyError(f"prev_qpos: policy {self.name} with state_velocity needs it")
-        step = (obs["qpos"] - obs["prev_qpos"] - self.qstep_mean) / self.qstep_std
-        return torch.cat((q, step), dim=-1)  # (B, 2 D)
+        """The normalised state (B, state_input_dim): qpos, then the step since t - gap, then the
+        efforts of `state_effort`."""
+        parts = [self.norm_qpos(obs["qpos"])]  # (B, D)
+        if self.state_velocity:
+            if "prev_qpos" not in obs:
+                raise KeyError(f"prev_qpos: policy {self.name} with state_velocity needs it")
+            parts.append((obs["qpos"] - obs["prev_qpos"] - self.qstep_mean) / self.qstep_std)
+        if self.state_effort:
+            if "effort" not in obs:
+                raise KeyError(f"effort: policy {self.name} with state_effort needs it")
+            dims = list(self.state_effort)
+            e = (obs["effort"] - self.effort_mean) / self.effort_std  # (B, E)
+            parts.append(e[:, dims])  # (B, len(state_effort))
+        return torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
 
     def mixed(self, absolute: str, delta: str) -> Tensor:
         """A (D,) statistic: the `delta` buffer on the relative dims, `absolute` elsewhere."""

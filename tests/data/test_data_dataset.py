@@ -38,6 +38,7 @@ def test_samples_equal_source_episodes(pairs: Path, episodes: list[Path], in_mem
         p = max(t - GAP, 0)
         np.testing.assert_array_equal(item["qpos"].numpy(), ep.qpos[t])
         np.testing.assert_array_equal(item["prev_qpos"].numpy(), ep.qpos[p])
+        np.testing.assert_array_equal(item["effort"].numpy(), ep.effort[t])
         for cam in CAMERA_NAMES:
             img = item["images"][cam]
             assert img.dtype == torch.uint8 and img.shape == (3, 32, 40)

@@ -13,6 +13,7 @@ from corract.data import load_stats
 from corract.data.ingest import ingest, open_store
 from corract.data.pairs import (
     DELTA_KEYS,
+    EFFORT_KEYS,
     PAIRS_FORMAT,
     STEP_KEYS,
     build_pairs,
@@ -54,9 +55,13 @@ def test_cache_contents(episodes: list[Path], tmp_path: Path) -> None:
     stats = load_stats(tmp_path / "p.zarr")
     assert sorted(stats) == [
         "action_max", "action_mean", "action_min", "action_std",
-        "delta_max", "delta_mean", "delta_min", "delta_std",
+        "delta_max", "delta_mean", "delta_min", "delta_std", "effort_mean", "effort_std",
         "qpos_max", "qpos_mean", "qpos_min", "qpos_std", "qstep_mean", "qstep_std",
     ]  # fmt: skip
+    effort = store["data/effort"][:]
+    np.testing.assert_array_equal(cache["effort"][:], effort)
+    np.testing.assert_allclose(stats["effort_mean"], effort.mean(0), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(stats["effort_std"], np.maximum(effort.std(0), 0.05), rtol=1e-5)
     np.testing.assert_allclose(stats["qpos_mean"], qpos.mean(0), rtol=1e-5, atol=1e-6)
     np.testing.assert_array_equal(stats["action_min"], action.min(0))
     np.testing.assert_array_equal(stats["qpos_max"], qpos.max(0))
@@ -113,7 +118,15 @@ def test_load_stats_reads_a_cache_without_limits(episodes: list[Path], tmp_path:
     store_path = ingest([episodes[0].parent], tmp_path / "s.zarr", progress=False)
     cfg = DataConfig(image_height=16, image_width=20, chunk_size=5)
     pairs = build_pairs(store_path, tmp_path / "p.zarr", cfg, progress=False)
-    for key in ("qpos_min", "qpos_max", "action_min", "action_max", *DELTA_KEYS, *STEP_KEYS):
+    for key in (
+        "qpos_min",
+        "qpos_max",
+        "action_min",
+        "action_max",
+        *DELTA_KEYS,
+        *STEP_KEYS,
+        *EFFORT_KEYS,
+    ):
         shutil.rmtree(pairs / "stats" / key)
     assert sorted(load_stats(pairs)) == ["action_mean", "action_std", "qpos_mean", "qpos_std"]
     shutil.rmtree(pairs / "stats" / "qpos_std")

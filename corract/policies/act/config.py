@@ -51,6 +51,9 @@ class ACTConfig:
     # how the arm moves (with relative targets it cannot brake a held target otherwise). False:
     # qpos only, as ACT.
     state_velocity: bool = False
+    # Dims of `effort` (the joint torques J1..J6, then the finger force: dim 6) that the proprio
+    # token also reads, normalised by the pair cache's effort statistics. () (ACT): none.
+    state_effort: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         if self.d_model < 1 or self.dim_feedforward < 1:

@@ -61,6 +61,7 @@ from torch import nn
 from corract.callbacks import ClosedLoopEval, EpochSummary
 from corract.config import Params, RecipeConfig, TrainConfig
 from corract.data.atomic import write_json
+from corract.host import StealMeter
 from corract.resume import checkpoint_dir, resume_check, resume_key
 
 
@@ -325,6 +326,7 @@ def fit(
     out_path = Path(out) if out is not None else default_out
 
     t_start = time.perf_counter()
+    steal = StealMeter()
     L.seed_everything(params.train_seed, workers=True, verbose=False)
     from corract.data.pairs import check_cache_settings
 
@@ -405,6 +407,8 @@ def fit(
         "samples_per_s": summary.train_samples / max(summary.train_seconds, 1e-9),
         "train_samples": summary.train_samples,
         "wall_s": time.perf_counter() - t_start,  # this process's share of a resumed run
+        # the hypervisor's share of the CPU meanwhile (None off Linux): what samples/s lost to it
+        "cpu_steal": steal.fraction(),
     }
     metrics.update({k: v for k, v in train_final.items() if k.startswith("train_")})
     metrics.update({f"val_{k}": v for k, v in val_final.items()})

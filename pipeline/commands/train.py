@@ -97,9 +97,11 @@ def run(
         tracking.log_result(logger, result.metrics, [result.checkpoint, metrics_path])
     m = result.metrics
     val = f" val_loss {m['val_loss']:.4g}" if "val_loss" in m else ""
+    stolen = "" if m.get("cpu_steal") is None else f" ({m['cpu_steal']:.0%} of the CPU stolen)"
     typer.echo(
         f"{policy}: {m['epochs']} epochs, {m['steps']} steps, train_loss {m['train_loss']:.4g}"
-        f"{val}, {m['samples_per_s']:.1f} samples/s -> {result.checkpoint}, {metrics_path}"
+        f"{val}, {m['samples_per_s']:.1f} samples/s{stolen} -> {result.checkpoint}, "
+        f"{metrics_path}"
     )
 
 

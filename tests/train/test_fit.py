@@ -57,6 +57,7 @@ def test_each_policy_trains_and_its_checkpoint_reproduces_it(runs, name, smoke_p
     assert not torch.are_deterministic_algorithms_enabled()  # fit restored the global flag
     for key in ("train_loss", "val_loss", "samples_per_s", "wall_s"):
         assert np.isfinite(m[key]) and m[key] >= 0, key
+    assert 0.0 <= m["cpu_steal"] <= 1.0  # the hypervisor's share of the CPU meanwhile (Linux)
     assert m["params"] == sum(p.numel() for p in result.policy.parameters() if p.requires_grad)
     assert json.loads(result.checkpoint.with_suffix(".json").read_text()) == pytest.approx(m)
 

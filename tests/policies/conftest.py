@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -47,6 +48,31 @@ def _make_batch(
         "action": _smooth_actions(b, f.chunk_size, f.action_dim, g),
         "action_is_pad": pad,
     }
+
+
+def _closed_loop_batches(policy, gap: int, frames: list[dict]) -> list[dict]:
+    """Step `frames` (observations without images: qpos, ...; every camera sees a black frame)
+    through the closed loop's PolicySource and return the batch the policy got at each step."""
+    from corract.rollout import PolicySource
+
+    f = policy.features
+    black = np.zeros((f.image_height, f.image_width, 3), np.uint8)
+    frames = [dict(obs, images=dict.fromkeys(f.cameras, black)) for obs in frames]
+    seen: list[dict] = []
+    inner = policy.predict_action_chunk
+    policy.predict_action_chunk = lambda batch: seen.append(batch) or inner(batch)
+    src = PolicySource(policy, gap)
+    src.reset(frames[0], 0)
+    for obs in frames:
+        src.observe(obs)
+        src.predict(obs)
+    return seen
+
+
+@pytest.fixture(scope="session")
+def closed_loop_batches():
+    """closed_loop_batches(policy, gap, frames) -> the batch the policy saw at each step."""
+    return _closed_loop_batches
 
 
 @pytest.fixture(autouse=True)

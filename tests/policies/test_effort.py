@@ -12,7 +12,6 @@ import torch
 from corract.compose import compose_params
 from corract.data.pairs import compute_stats
 from corract.policies import load_policy, make_policy, save_policy
-from corract.rollout import PolicySource
 
 FINGER = 6  # the effort dim of the gripper: the finger force
 
@@ -90,24 +89,13 @@ def test_a_policy_file_keeps_its_effort_statistics(smoke_features, make_batch, t
     torch.testing.assert_close(loaded.predict_action_chunk(obs), policy.predict_action_chunk(obs))
 
 
-def test_closed_loop_hands_the_policy_the_current_efforts(smoke_features) -> None:
+def test_closed_loop_hands_the_policy_the_current_efforts(
+    smoke_features, closed_loop_batches
+) -> None:
     f = smoke_features
-    policy = _policy("act", f, _stats())
-    seen = []
-    inner = policy.predict_action_chunk
-    policy.predict_action_chunk = lambda batch: seen.append(batch) or inner(batch)
-    src = PolicySource(policy, 1)
-    img = np.zeros((f.image_height, f.image_width, 3), np.uint8)
     frames = [
-        {
-            "qpos": np.zeros(7, np.float32),
-            "effort": np.full(7, -float(t), np.float32),
-            "images": dict.fromkeys(f.cameras, img),
-        }
-        for t in range(3)
+        {"qpos": np.zeros(7, np.float32), "effort": np.full(7, -t, np.float32)} for t in range(3)
     ]
-    src.reset(frames[0], 0)
-    for obs in frames:
-        src.observe(obs)
-        src.predict(obs)
-        np.testing.assert_array_equal(seen[-1]["effort"][0].numpy(), obs["effort"])
+    seen = closed_loop_batches(_policy("act", f, _stats()), 1, frames)
+    for batch, obs in zip(seen, frames, strict=True):
+        np.testing.assert_array_equal(batch["effort"][0].numpy(), obs["effort"])

@@ -12,7 +12,6 @@ import torch
 from corract.compose import compose_params
 from corract.data.pairs import compute_stats, compute_step_stats, pair_indices
 from corract.policies import load_policy, make_policy, save_policy
-from corract.rollout import PolicySource
 
 ACTS = ("act", "corract")
 
@@ -89,22 +88,13 @@ def test_old_stats_are_refused_and_files_keep_the_step_stats(
     torch.testing.assert_close(loaded.predict_action_chunk(obs), policy.predict_action_chunk(obs))
 
 
-def test_closed_loop_hands_act_the_qpos_gap_steps_earlier(smoke_features) -> None:
+def test_closed_loop_hands_act_the_qpos_gap_steps_earlier(
+    smoke_features, closed_loop_batches
+) -> None:
     """ACT has no previous camera, but with state_velocity it needs prev_qpos from the loop."""
     f = smoke_features
-    policy = _policy("act", f, _stats())
-    seen = []
-    inner = policy.predict_action_chunk
-    policy.predict_action_chunk = lambda batch: seen.append(batch) or inner(batch)
-    src = PolicySource(policy, 2)
-    img = np.zeros((f.image_height, f.image_width, 3), np.uint8)
-    frames = [
-        {"qpos": np.full(7, 0.1 * t, np.float32), "images": dict.fromkeys(f.cameras, img)}
-        for t in range(4)
-    ]
-    src.reset(frames[0], 0)
-    for t, obs in enumerate(frames):
-        src.observe(obs)
-        src.predict(obs)
+    frames = [{"qpos": np.full(7, 0.1 * t, np.float32)} for t in range(4)]
+    seen = closed_loop_batches(_policy("act", f, _stats()), 2, frames)
+    for t, batch in enumerate(seen):
         want = frames[max(t - 2, 0)]["qpos"]  # edge-padded, as the pair cache pads
-        np.testing.assert_array_equal(seen[-1]["prev_qpos"][0].numpy(), want)
+        np.testing.assert_array_equal(batch["prev_qpos"][0].numpy(), want)

@@ -128,6 +128,7 @@ stages:
       - corract/callbacks.py
       - corract/evaluate.py
       - corract/metrics.py
+      - corract/host.py
       - corract/resume.py
       - corract/rollout.py
       - corract/torchio.py
@@ -268,6 +269,7 @@ stages:
       - corract/data/lerobot.py
       - corract/data/video_read.py
       - corract/data/pairs.py
+      - corract/data/record.py
       - corract/data/zarr_io.py
       - corract/nn
       - corract/policies
@@ -294,6 +296,9 @@ stages:
       - sim
       - spacecraft
       - data.pair_gap
+      # the evaluated expert (`--policy expert`) records the demonstrations with these
+      - data.expert_feature
+      - data.expert_brake_seconds
       # how chunks are executed: applied here, not baked into the policy file, so changing
       # them re-runs the evaluation only
       - inference

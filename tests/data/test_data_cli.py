@@ -25,7 +25,9 @@ def test_ingest_pairs_info(episodes: list[Path], tmp_path: Path) -> None:
     res = runner.invoke(app, ["data", "info", str(pairs)])
     info = json.loads(res.stdout)
     assert info["format"] == "corract.pairs" and info["n_episodes"] == len(episodes)
-    assert info["files"] < 60 and info["bytes_on_disk"] > 0
+    # sharded: a metadata file and a data file per array (about 30), never a file per frame
+    assert info["files"] < 2 * len(list(pairs.rglob("zarr.json"))) + 4
+    assert info["bytes_on_disk"] > 0
 
 
 def test_bad_input_exits_non_zero_naming_file_and_field(

@@ -181,7 +181,9 @@ class Policy(nn.Module):
         if self.state_effort:
             what = "the efforts (a cache of a store that has them)"
             need_stats(stats, EFFORT_STAT_KEYS, "state_effort", what)
-            n = len(stats["effort_mean"]) if stats is not None else max(self.state_effort) + 1
+            # the efforts' width is the store's; without stats (random weights: benches) one
+            # effort per state dim, as the bench's joints have
+            n = len(stats["effort_mean"]) if stats is not None else f.state_dim
             if len(set(self.state_effort)) != len(self.state_effort) or not all(
                 0 <= d < n for d in self.state_effort
             ):

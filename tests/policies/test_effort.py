@@ -78,6 +78,9 @@ def test_caches_without_efforts_and_bad_dims_are_refused(smoke_features) -> None
     for bad in ((7,), (6, 6), (-1,)):
         with pytest.raises(ValueError, match=r"state_effort: expected distinct dims in \[0, 7\)"):
             _policy("act", f, stats, dims=bad)
+    # random weights without stats (the latency bench): one effort per joint, any dim of them
+    bare = _policy("act", f, None, dims=(1,))
+    assert bare.state_input({"qpos": torch.zeros(2, 7), "effort": torch.ones(2, 7)}).shape == (2, 8)
 
 
 def test_a_policy_file_keeps_its_effort_statistics(smoke_features, make_batch, tmp_path) -> None:

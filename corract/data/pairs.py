@@ -95,6 +95,16 @@ def pair_indices(episode_ends: np.ndarray, gap: int, chunk_size: int) -> dict[st
     }
 
 
+def mean_std(name: str, x: np.ndarray, std_min: float) -> dict[str, np.ndarray]:
+    """`{name}_mean` and `{name}_std` per dim (population, float64 accumulation), std >= std_min
+    (ACT's normaliser), as float32."""
+    x = np.asarray(x, dtype=np.float64)
+    return {
+        f"{name}_mean": x.mean(axis=0).astype(np.float32),
+        f"{name}_std": np.clip(x.std(axis=0), std_min, None).astype(np.float32),
+    }
+
+
 def compute_stats(qpos: np.ndarray, action: np.ndarray, std_min: float) -> dict[str, np.ndarray]:
     """Mean and std (population, float64 accumulation) of qpos and action, std >= std_min (ACT's
     normaliser), and their raw per-dim min and max (Diffusion Policy's "limits" normaliser; any
@@ -102,8 +112,7 @@ def compute_stats(qpos: np.ndarray, action: np.ndarray, std_min: float) -> dict[
     out = {}
     for name, x in (("qpos", qpos), ("action", action)):
         x = np.asarray(x, dtype=np.float64)
-        out[f"{name}_mean"] = x.mean(axis=0).astype(np.float32)
-        out[f"{name}_std"] = np.clip(x.std(axis=0), std_min, None).astype(np.float32)
+        out |= mean_std(name, x, std_min)
         out[f"{name}_min"] = x.min(axis=0).astype(np.float32)
         out[f"{name}_max"] = x.max(axis=0).astype(np.float32)
     return out
@@ -242,12 +251,7 @@ def build_pairs(
     # joint and finger efforts: optional in a store (foreign recordings may lack them)
     effort = src["data/effort"][:] if "data/effort" in src else None
     if effort is not None:
-        stats |= {
-            "effort_mean": effort.mean(0, dtype=np.float64).astype(np.float32),
-            "effort_std": np.clip(effort.std(0, dtype=np.float64), cfg.std_min, None).astype(
-                np.float32
-            ),
-        }
+        stats |= mean_std("effort", effort, cfg.std_min)
     h, w = cfg.image_height, cfg.image_width
 
     out = Path(out)
@@ -313,8 +317,7 @@ def load_stats(pairs_path: str | os.PathLike) -> dict[str, np.ndarray]:
     A cache built before min/max (or the delta or qstep statistics) were stored has only mean
     and std: it still loads (absolute ACT and corract need nothing else); Diffusion Policy, or a
     policy with `relative_dims`, `state_velocity` or `state_effort`, then refuses it with an
-    error saying to
-    rebuild it (`corract data pairs`).
+    error saying to rebuild it (`corract data pairs`).
     A cache without mean or std is not a pair cache: a clear error.
     """
     group = open_pairs(pairs_path)

@@ -52,6 +52,7 @@ stages:
       - data.record_noise
       - data.expert_feature
       - data.expert_brake_seconds
+      - data.record_hold_seconds
       - seed
     outs:
       - data/episodes

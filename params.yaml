@@ -48,6 +48,7 @@ data:
     release_tau: 0.3
   expert_feature: nearest
   expert_brake_seconds: 3.0
+  record_hold_seconds: null
   image_height: 48
   image_width: 64
   correlation_camera: global_front

@@ -54,6 +54,9 @@ data:
   expert_feature: random
   # seconds over which the expert brings the held target to rest after the grasp
   expert_brake_seconds: 3.0
+  # seconds a demonstration goes on recording the held target at rest before it ends (null: the
+  # success criterion's sim.rest_hold_seconds)
+  record_hold_seconds: null
   image_height: 96
   image_width: 128
   correlation_camera: global_front

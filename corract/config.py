@@ -66,6 +66,9 @@ class DataConfig:
     # seconds over which the expert brings the held target to rest after the grasp
     # (sim.expert.ExpertSettings.brake_seconds)
     expert_brake_seconds: float = 3.0
+    # seconds a demonstration goes on recording the held target at rest before it ends (None:
+    # sim.rest_hold_seconds, the success criterion's hold); longer holds supervise holding still
+    record_hold_seconds: float | None = None
     image_height: int = 96  # training resolution (frames are resized in the pairs stage)
     image_width: int = 128
     # camera names come from the episode store (any names: a real robot's `cam_high`, ...);
@@ -104,6 +107,10 @@ class DataConfig:
         if not self.expert_brake_seconds > 0:
             raise ValueError(
                 f"expert_brake_seconds: expected seconds > 0, got {self.expert_brake_seconds}"
+            )
+        if self.record_hold_seconds is not None and not self.record_hold_seconds > 0:
+            raise ValueError(
+                f"record_hold_seconds: expected seconds > 0 or null, got {self.record_hold_seconds}"
             )
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError("val_fraction must be in [0, 1)")

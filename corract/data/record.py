@@ -215,6 +215,7 @@ def record(
     episode_seconds: float | None = None,
     noise: NoiseConfig | None = None,
     expert: ExpertSettings | None = None,
+    hold_seconds: float | None = None,
 ) -> dict[str, Any]:
     """Record `episodes` expert attempts into the folder `out` (replaced atomically).
 
@@ -231,6 +232,9 @@ def record(
         noise: DART noise on the executed joint targets (`data.record_noise`; none by default).
         expert: the scripted expert's settings (`expert_settings`: its fin rule and brake);
             None: its defaults.
+        hold_seconds: how long an episode goes on once the held target is at rest
+            (`data.record_hold_seconds`; None: `config.rest_hold_seconds`). The expert holds
+            still meanwhile, so these frames supervise holding; success is judged over this hold.
 
     Returns:
         The summary also written to `out/record_summary.json` (attempts, kept, dropped, per-episode
@@ -244,6 +248,8 @@ def record(
     expert = expert or ExpertSettings()
     if episode_seconds is not None:
         config = replace(config, episode_seconds=episode_seconds)
+    if hold_seconds is not None:
+        config = replace(config, rest_hold_seconds=float(hold_seconds))
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     with atomic_dir(out) as tmp:
@@ -285,6 +291,7 @@ def record(
             "noise": dataclasses.asdict(noise or NoiseConfig()),
             "expert_feature": expert.feature_choice,
             "expert_brake_seconds": expert.brake_seconds,
+            "rest_hold_seconds": config.rest_hold_seconds,
             "episodes": [{k: v for k, v in r.items() if k != "seconds"} for r in rows],
         }
         (tmp / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")

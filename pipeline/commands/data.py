@@ -53,6 +53,7 @@ def record_cmd(
         episode_seconds=episode_seconds,
         noise=p.data.record_noise,
         expert=expert_settings(p.data),
+        hold_seconds=p.data.record_hold_seconds,
     )
     typer.echo(
         f"recorded {summary['kept']} of {summary['attempts']} episodes "

@@ -160,3 +160,36 @@ def test_noise_is_released_when_the_expert_starts_closing(smoke_sim) -> None:
     size = np.abs(ep["perturbation"]).max(axis=1)  # (T,)
     assert size[close] > 1e-3  # it was perturbing the approach
     assert size[close + 15] < 0.05 * size[close]  # gone 1.5 s later, before the fingers touch
+
+
+def test_a_longer_recorded_hold_adds_frames_of_the_expert_holding_still(smoke_sim) -> None:
+    # data.record_hold_seconds: the episode goes on at rest; the success criterion's 1 s hold is
+    # what the evaluation keeps (sim.rest_hold_seconds), only the recording is longer
+    full = replace(smoke_sim, episode_seconds=30.0)  # the smoke profile ends before the grasp
+    base = rec.run_expert_episode("standard", 0, full)
+    held = rec.run_expert_episode("standard", 0, replace(full, rest_hold_seconds=2.5))
+    assert base["success"] and held["success"]
+    extra = round(1.5 * smoke_sim.control_hz)
+    n = len(base["action"])
+    assert len(held["action"]) == n + extra
+    np.testing.assert_array_equal(held["qpos"][:n], base["qpos"])  # the same episode until then
+    tail = held["qpos"][n - 1 :, :6]
+    assert np.abs(tail - tail[0]).max() < 2e-3  # rad: the arm holds still over the added frames
+    assert np.abs(held["action"][n:, :6] - held["qpos"][n:, :6]).max() < 2e-3
+
+
+def test_the_recorded_hold_is_passed_to_the_env_and_summarised(
+    tmp_path: Path, smoke_sim, monkeypatch
+) -> None:
+    seen = []
+    real = rec.run_expert_episode
+    monkeypatch.setattr(
+        rec, "run_expert_episode", lambda s, i, c, *a: seen.append(c) or real(s, i, c, *a)
+    )
+    kw = dict(seed=0, scenario="standard", config=smoke_sim, workers=1, progress=False)
+    summary = rec.record(
+        tmp_path / "eps", 1, episode_seconds=0.5, keep_failed=True, hold_seconds=4.0, **kw
+    )
+    assert seen[0].rest_hold_seconds == 4.0 and summary["rest_hold_seconds"] == 4.0
+    with pytest.raises(ValueError, match="record_hold_seconds: expected seconds > 0 or null"):
+        DataConfig(record_hold_seconds=0.0)

@@ -99,6 +99,20 @@ class RunnerSpec:
         if self.address is not None and self.kind not in ("dask", "ray"):
             raise ConfigError(f"runner.address: only for dask or ray, not {self.kind!r}")
 
+    def point_threads(self, cpus: int | None = None) -> int | None:
+        """Intra-op threads (OMP_NUM_THREADS) for each point when points share this machine.
+
+        `workers` points at a time on `cpus` cores (default: this machine's) get cpus // workers
+        threads each (at least 1), so concurrent trainings do not oversubscribe the cores. Measured
+        (stop 28, 2 cores): two corract trainings at 1 thread each ran at 27.1 and 27.3 samples/s,
+        54.4 together, against 36.8 for one training on both cores. None, leaving torch's default,
+        for one worker at a time or a remote cluster (its machines have their own cores).
+        """
+        local = self.kind in ("threads", "processes") or (self.kind == "dask" and not self.address)
+        if not local or self.workers == 1:
+            return None
+        return max(1, (cpus or os.cpu_count() or 1) // self.workers)
+
 
 @dataclasses.dataclass(frozen=True)
 class Point:

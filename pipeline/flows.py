@@ -21,6 +21,8 @@ at a time; a Dask cluster (prefect-dask): a scheduler's address, or without one 
 `workers` processes on 127.0.0.1; Ray (prefect-ray, not installed here): a cluster's address.
 Every worker of a remote cluster needs the project checked out at the same path (a shared file
 system) with dvc on its PATH: a point runs `dvc exp run` in `project` wherever its task lands.
+Points that share this machine get cores // workers intra-op threads each (OMP_NUM_THREADS,
+`RunnerSpec.point_threads`), unless the user set OMP_NUM_THREADS.
 
 No training happens in a Prefect task's process: a point's stages run in `dvc exp run`'s own
 processes, and multi-GPU training (Lightning DDP) is launched by its stage command (torchrun,
@@ -137,6 +139,22 @@ def manifest_path(project: str | os.PathLike, sweep_id: str) -> Path:
 
 
 # ---------------------------------------------------------------------------- one point
+def point_env(
+    point: Point, sweep_id: str, tracking: str | None = None, threads: int | None = None
+) -> dict[str, str]:
+    """The environment a point's `dvc exp run` runs in: this one, plus CORRACT_SWEEP_ID,
+    CORRACT_SWEEP_POINT, MLFLOW_TRACKING_URI (`tracking`) and, with `threads`
+    (`RunnerSpec.point_threads`), OMP_NUM_THREADS / MKL_NUM_THREADS unless already set."""
+    env = {**os.environ, SWEEP_ID_ENV: sweep_id, SWEEP_POINT_ENV: point.env_json(sweep_id)}
+    # the stages call `corract ...` and `python ...`: this environment's first on PATH
+    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
+    if tracking:
+        env["MLFLOW_TRACKING_URI"] = tracking
+    if threads is not None and "OMP_NUM_THREADS" not in os.environ:  # a user's setting wins
+        env["OMP_NUM_THREADS"] = env["MKL_NUM_THREADS"] = str(threads)
+    return env
+
+
 def run_point(
     point: Point,
     sweep_id: str,
@@ -146,13 +164,13 @@ def run_point(
     dvc: Sequence[str] | None = None,
     tracking: str | None = None,
     log_dir: str | None = None,
+    threads: int | None = None,
 ) -> dict[str, Any]:
     """Run one point as a DVC experiment unless it exists; returns its outcome.
 
-    `dvc exp run --temp -n <exp> -S profile=<profile> -S k=v ... [targets]` in `project`, with
-    CORRACT_SWEEP_ID, CORRACT_SWEEP_POINT and MLFLOW_TRACKING_URI (`tracking`) in its
-    environment; the output goes to `<log_dir>/<exp>.log`. Raises RuntimeError (with the last
-    lines of the output) if the experiment fails.
+    `dvc exp run --temp -n <exp> -S profile=<profile> -S k=v ... [targets]` in `project`, in
+    `point_env`'s environment; the output goes to `<log_dir>/<exp>.log`. Raises RuntimeError
+    (with the last lines of the output) if the experiment fails.
     """
     start = time.monotonic()
     base = baseline(project)
@@ -167,11 +185,7 @@ def run_point(
         return {**outcome, "status": "skipped", "rev": rev, "seconds": 0.0}
     cmd = [*(dvc or dvc_command()), "exp", "run", "--temp", "-n", point.exp_name]
     cmd += [*point.set_args(profile), *targets]
-    env = {**os.environ, SWEEP_ID_ENV: sweep_id, SWEEP_POINT_ENV: point.env_json(sweep_id)}
-    # the stages call `corract ...` and `python ...`: this environment's first on PATH
-    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
-    if tracking:
-        env["MLFLOW_TRACKING_URI"] = tracking
+    env = point_env(point, sweep_id, tracking, threads)
     log = Path(log_dir or Path(project) / MANIFEST_DIR / sweep_id) / f"{point.exp_name}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     for attempt in range(LOCK_RETRIES + 1):
@@ -203,11 +217,12 @@ def point_task(
     project: str,
     dvc: Sequence[str] | None,
     tracking: str | None,
+    threads: int | None = None,
 ) -> dict[str, Any]:
     """A Prefect task per point (`run_point`)."""
     logger = get_run_logger()
     logger.info("point %d %s: %s", point.index, point.exp_name, point.overrides)
-    out = run_point(point, sweep_id, profile, targets, project, dvc, tracking)
+    out = run_point(point, sweep_id, profile, targets, project, dvc, tracking, threads=threads)
     logger.info("point %d %s: %s (%.1f s)", point.index, out["exp_name"], out["status"],
                 out["seconds"])  # fmt: skip
     return out
@@ -331,8 +346,10 @@ def sweep(
     project: str = ".",
     check_points: bool = True,
     dvc: list[str] | None = None,
+    threads: int | None = None,
 ) -> dict[str, Any]:
-    """Run every point of GRID as a DVC experiment (see the module docstring); the manifest."""
+    """Run every point of GRID as a DVC experiment (see the module docstring); the manifest.
+    `threads`: each point's OMP_NUM_THREADS (`RunnerSpec.point_threads`; None: torch's default)."""
     logger = get_run_logger()
     project = str(Path(project).resolve())
     s = load_grid(grid, project, check_points=check_points)  # a bad grid: nothing runs
@@ -344,7 +361,7 @@ def sweep(
     logger.info("sweep %s: %d points on %s", s.sweep_id, len(s.points), base[:12])
     futures = [
         point_task.with_options(task_run_name=f"point-{p.index}-{p.exp_name}").submit(
-            p, s.sweep_id, s.profile, list(s.targets), project, dvc, uri
+            p, s.sweep_id, s.profile, list(s.targets), project, dvc, uri, threads
         )
         for p in s.points
     ]
@@ -396,6 +413,7 @@ def run_sweep(
         project=str(Path(project).resolve()),
         check_points=False,  # just done
         dvc=list(dvc) if dvc else None,
+        threads=spec.point_threads(),
     )
 
 

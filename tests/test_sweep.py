@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from corract.schema import ConfigError
-from corract.sweep import dvc_params, hydra_override, load_grid
+from corract.sweep import RunnerSpec, dvc_params, hydra_override, load_grid
 from corract.sweep_summary import runs_frame, sweep_summary, t975
 from pipeline.tracking import sweep_tags
 
@@ -232,3 +232,25 @@ def test_sweep_summary_groups_by_the_other_swept_keys() -> None:
     loss = out[out.metric == "train_loss"]
     assert set(loss.scenario) == {""} and list(loss.n) == [2, 2]
     assert "success_ci95" not in set(out.metric)
+
+
+def test_points_sharing_this_machine_split_its_cores() -> None:
+    assert RunnerSpec("threads", workers=2).point_threads(cpus=2) == 1
+    assert RunnerSpec("processes", workers=3).point_threads(cpus=8) == 2
+    assert RunnerSpec("threads", workers=4).point_threads(cpus=2) == 1  # never below 1
+    assert RunnerSpec("dask", workers=4).point_threads(cpus=16) == 4  # a LocalCluster, here
+    assert RunnerSpec("threads", workers=1).point_threads(cpus=8) is None  # torch's default
+    assert RunnerSpec("dask", workers=4, address="tcp://10.0.0.2:8786").point_threads(8) is None
+
+
+def test_a_points_environment_carries_its_threads_unless_the_user_set_them(monkeypatch) -> None:
+    from pipeline.flows import SWEEP_ID_ENV, point_env
+
+    point = load_grid(REPO / "sweeps" / "smoke.yaml", REPO, check_points=False).points[0]
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    env = point_env(point, "sw-1", "sqlite:///x.db", threads=3)
+    assert (env["OMP_NUM_THREADS"], env["MKL_NUM_THREADS"]) == ("3", "3")
+    assert env[SWEEP_ID_ENV] == "sw-1" and env["MLFLOW_TRACKING_URI"] == "sqlite:///x.db"
+    assert "OMP_NUM_THREADS" not in point_env(point, "sw-1")
+    monkeypatch.setenv("OMP_NUM_THREADS", "7")
+    assert point_env(point, "sw-1", threads=3)["OMP_NUM_THREADS"] == "7"

@@ -31,7 +31,8 @@ import json, os
 import yaml
 p = yaml.safe_load(open("params.yaml"))
 score = p["seed"] * 10 + p["data"]["pair_gap"] + p["data"]["chunk_size"] / 100
-metrics = {"policy": "toy", "scenario": "flat", "score": score, "seed": p["seed"]}
+metrics = {"policy": "toy", "scenario": "flat", "score": score, "seed": p["seed"],
+           "omp_threads": int(os.environ.get("OMP_NUM_THREADS", "0"))}
 json.dump(metrics, open("metrics.json", "w"))
 import mlflow
 from pipeline.tracking import sweep_tags
@@ -111,6 +112,7 @@ def harness(tmp_path_factory: pytest.TempPathFactory):
     mp.setenv("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
     mp.setenv("DO_NOT_TRACK", "true")
     mp.delenv("MLFLOW_TRACKING_URI", raising=False)
+    mp.delenv("OMP_NUM_THREADS", raising=False)  # the sweep sets it per point (point_threads)
     mp.delenv("PREFECT_API_URL", raising=False)
     # the toy stage imports pipeline.tracking from this checkout
     mp.setenv(
@@ -165,6 +167,9 @@ def test_smoke_grid_runs_end_to_end(local: tuple[Path, dict]) -> None:
             params["seed"] * 10 + params["data"]["pair_gap"] + params["data"]["chunk_size"] / 100
         )
         assert _scores(result)[p.exp_name] == pytest.approx(expected)
+    # two points at a time share this machine's cores: each stage ran with its share of threads
+    threads = RunnerSpec("threads", workers=2).point_threads()
+    assert {p["metrics"]["metrics.json"]["omp_threads"] for p in result["points"]} == {threads}
     assert manifest_path(project, s.sweep_id).is_file()
     # MLflow: the stage's runs carry the sweep's tags (from the environment); one sweep-point run
     # per point with the overrides as params

@@ -66,8 +66,7 @@ class DataConfig:
     # seconds over which the expert brings the held target to rest after the grasp
     # (sim.expert.ExpertSettings.brake_seconds)
     expert_brake_seconds: float = 3.0
-    # seconds a demonstration goes on recording the held target at rest before it ends (None:
-    # sim.rest_hold_seconds, the success criterion's hold); longer holds supervise holding still
+    # seconds a recording goes on with the held target at rest (None: sim.rest_hold_seconds)
     record_hold_seconds: float | None = None
     image_height: int = 96  # training resolution (frames are resized in the pairs stage)
     image_width: int = 128
@@ -109,9 +108,8 @@ class DataConfig:
                 f"expert_brake_seconds: expected seconds > 0, got {self.expert_brake_seconds}"
             )
         if self.record_hold_seconds is not None and not self.record_hold_seconds > 0:
-            raise ValueError(
-                f"record_hold_seconds: expected seconds > 0 or null, got {self.record_hold_seconds}"
-            )
+            hold = self.record_hold_seconds
+            raise ValueError(f"record_hold_seconds: expected seconds > 0 or null, got {hold}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError("val_fraction must be in [0, 1)")
         if self.image_height < 16 or self.image_width < 16:

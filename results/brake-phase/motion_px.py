@@ -99,7 +99,9 @@ def main(argv: list[str] | None = None) -> None:
         f"(backbone_layers {layers}, unless --cell); "
         f"{args.episodes} expert episodes of standard from seed {args.seed}"
     )
-    print("| gap (steps) | phase | steps | median px | 90th pct px | median cells | 90th pct cells")
+    print(
+        "| gap (steps) | phase | steps | median px | 90th pct px | median cells | 90th pct cells |"
+    )
     print("|---|---|---|---|---|---|---|")
     for gap in args.gaps:
         for name, vals in (("free", free[gap]), ("held", held[gap])):

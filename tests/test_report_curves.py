@@ -27,3 +27,14 @@ def test_learning_curves_follow_the_run_that_made_the_policy_file(tmp_path):
     curves = load_curves(uri, "cpu", models)
     assert curves.series["corract"]["val_loss"][1].tolist() == [0.5]
     assert ids["model"] in curves.runs["corract"]
+
+
+def test_a_store_in_the_working_directory_is_shown_by_its_relative_path(tmp_path, monkeypatch):
+    """A committed report must not name the machine's checkout (stop 24's read /work/wt-train)."""
+    from corract.report.curves import shown_uri
+
+    monkeypatch.chdir(tmp_path)
+    assert shown_uri(f"sqlite:///{tmp_path / 'mlflow.db'}") == "sqlite:///mlflow.db"
+    assert shown_uri("sqlite:////elsewhere/m.db") == "sqlite:////elsewhere/m.db"
+    assert shown_uri("sqlite:///mlflow.db") == "sqlite:///mlflow.db"  # already relative
+    assert shown_uri("http://127.0.0.1:5000") == "http://127.0.0.1:5000"

@@ -37,6 +37,17 @@ class Curves:
         return not self.series and not self.finals
 
 
+def shown_uri(uri: str) -> str:
+    """`uri` as the report prints it: a SQLite store under the working directory by its
+    relative path, so a committed report names no one's home directory."""
+    from pipeline.tracking import sqlite_path
+
+    db = sqlite_path(uri)
+    if db is None or not db.is_absolute() or not db.is_relative_to(Path.cwd()):
+        return uri
+    return f"sqlite:///{db.relative_to(Path.cwd())}"
+
+
 def _store_exists(uri: str) -> bool:
     from pipeline.tracking import sqlite_path
 
@@ -55,7 +66,7 @@ def from_mlflow(
     import mlflow
     from mlflow import MlflowClient
 
-    curves = Curves(f"MLflow {uri}, experiment {experiment}")
+    curves = Curves(f"MLflow {shown_uri(uri)}, experiment {experiment}")
     if not _store_exists(uri):
         curves.source += " (no tracking database)"
         return curves

@@ -28,6 +28,7 @@ from corract.report.claims import (
     NOT_REPRODUCED,
     REPRODUCES,
     compare_rates,
+    competence,
     evaluate_claims,
     missing_text,
 )
@@ -328,6 +329,24 @@ def test_claims_follow_the_data(eval_dir):
     runs[("corract", "standard")].episodes[[f"masd_j{i}" for i in range(1, 7)]] *= 10.0
     c2 = {x.claim: x for x in evaluate_claims(runs)}["C2"]
     assert c2.status == NOT_REPRODUCED and "standard: MASD corract < act" in c2.reason
+
+
+def test_competence_compares_standard_success_with_the_papers(report, eval_dir):
+    """corract 18/20 and dp's relaxed 10/20 are within the paper's 96% and 51%; act's 6/20 lies
+    below its 60%, and the report says a verdict involving it measures this training."""
+    out, summary = report
+    assert {k: v.split(":")[0] for k, v in summary["competence"].items()} == {
+        "corract": "as the paper's",
+        "act": "below the paper's",
+        "dp": "as the paper's",
+    }
+    assert "relaxed 50.0%" in summary["competence"]["dp"]
+    text = (out / "REPORT.md").read_text()
+    assert "act: the 95% interval lies wholly below the paper's rate" in text
+    runs, _ = load_eval_dir(eval_dir)
+    runs[("corract", "standard")].episodes["success"] = np.arange(N) < 2  # 2/20 vs 96%
+    parts = {p.label: p.status for p in competence(runs)}
+    assert parts["corract"] == "below the paper's"
 
 
 def test_missing_data_and_a_contradiction(tmp_path, model, smoke):

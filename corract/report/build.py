@@ -17,7 +17,13 @@ import pandas as pd
 from corract.data.atomic import atomic_dir
 from corract.report import figures as fig
 from corract.report import markdown
-from corract.report.claims import NOT_REPRODUCED, REPRODUCES, evaluate_claims, missing_text
+from corract.report.claims import (
+    NOT_REPRODUCED,
+    REPRODUCES,
+    competence,
+    evaluate_claims,
+    missing_text,
+)
 from corract.report.curves import load_curves
 from corract.report.load import ReportInputError, load_eval_dir
 from corract.report.tables import (
@@ -126,6 +132,7 @@ def build_report(
         "success": success_table(runs),
         "oscillation": oscillation_table(runs),
         "claims": evaluate_claims(runs),
+        "competence": competence(runs),
         "curves": load_curves(tracking_uri, profile, models_dir),
     }
     ctx["success_md"] = success_markdown(ctx["success"])
@@ -139,6 +146,7 @@ def build_report(
         "claims": {v.claim: v.text for v in ctx["claims"]},
         "claims_reproduced": sum(v.status == REPRODUCES for v in ctx["claims"]),
         "claims_not_reproduced": sum(v.status == NOT_REPRODUCED for v in ctx["claims"]),
+        "competence": {p.label: f"{p.status}: {p.detail}" for p in ctx["competence"]},
     }
     with atomic_dir(out) as tmp:
         (tmp / "figures").mkdir()

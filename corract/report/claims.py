@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from corract.report.load import EvalRun
-from corract.report.paper import MAIN_SCENARIOS
+from corract.report.paper import MAIN_SCENARIOS, paper_relaxed, paper_success, policy_order
 from corract.report.stats import Mean, Rate, mean_interval, newcombe_difference, ratio_interval
 from corract.report.tables import joint_mean, rate
 
@@ -346,3 +346,29 @@ CLAIMS = (c1, c2, c3, c4, c5, c6)
 
 def evaluate_claims(runs: Runs) -> list[Verdict]:
     return [f(runs) for f in CLAIMS]
+
+
+# ---------------------------------------------------------------------- competence
+def competence(runs: Runs, scenario: str = "standard") -> list[Part]:
+    """Each policy's success on `scenario` against the paper's own rate for it: strict where the
+    paper gives one, else relaxed (DP). A verdict between policies that succeed far less often
+    than the paper's speaks to the training and the bench here, not to the method, so the
+    report says so next to the verdicts."""
+    out = []
+    for policy in policy_order({p for p, s in runs if s == scenario}):
+        run = runs[(policy, scenario)]
+        paper, column, kind = paper_success(policy, scenario), "success", "strict"
+        if paper is None:
+            paper, column, kind = paper_relaxed(policy, scenario), "relaxed_success", "relaxed"
+        if paper is None:
+            continue
+        r = rate(run, column)
+        lo, hi = r.ci
+        detail = f"{kind} {r.text()} vs the paper's {paper:g}%"
+        if hi < paper / 100:
+            out.append(Part(policy, "below the paper's", detail))
+        elif lo > paper / 100:
+            out.append(Part(policy, "above the paper's", detail))
+        else:
+            out.append(Part(policy, "as the paper's", detail, "the interval includes it"))
+    return out

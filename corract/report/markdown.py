@@ -105,6 +105,23 @@ def claims_section(verdicts: list[claims_mod.Verdict]) -> str:
     return "\n".join(lines)
 
 
+def competence_section(parts: list[claims_mod.Part]) -> list[str]:
+    """How each policy's `standard` success compares with the paper's (claims.competence)."""
+    if not parts:
+        return []
+    lines = ["## Competence", ""]
+    lines += [f"- {p.label} on standard: {p.status}; {p.detail}" for p in parts]
+    if any(p.status == "below the paper's" for p in parts):
+        below = ", ".join(p.label for p in parts if p.status == "below the paper's")
+        lines += [
+            "",
+            f"{below}: the 95% interval lies wholly below the paper's rate for the same policy. "
+            "A verdict involving a policy weaker than the paper's own measures this training "
+            "and this bench, not the method.",
+        ]
+    return [*lines, ""]
+
+
 def render(ctx: dict[str, Any]) -> str:
     """The whole REPORT.md from the build's context (corract.report.build)."""
     runs: Runs = ctx["runs"]
@@ -121,6 +138,9 @@ def render(ctx: dict[str, Any]) -> str:
         md_table(
             ["claim", "verdict"], [[f"{v.claim}: {v.statement}", v.text] for v in ctx["claims"]]
         ),
+    ]
+    lines += competence_section(ctx["competence"])
+    lines += [
         "## What ran",
         "",
         f"- Profile(s) of the evaluations: {', '.join(ctx['profiles']) or 'unknown'}; "

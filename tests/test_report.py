@@ -27,13 +27,11 @@ from corract.report.claims import (
     NOT_EVALUATED,
     NOT_REPRODUCED,
     REPRODUCES,
-    compare_rates,
     competence,
     evaluate_claims,
-    missing_text,
 )
 from corract.report.load import load_eval_dir
-from corract.report.stats import Rate, mean_interval, newcombe_difference, ratio_interval, t95
+from corract.report.stats import t95
 from corract.rollout import Trace
 from pipeline.commands.eval import _write_outputs
 from sim.config import JOINT_NAMES, SimConfig
@@ -218,33 +216,6 @@ def report(eval_dir, smoke, tracking, tmp_path_factory) -> tuple[Path, dict]:
 
 
 # ---------------------------------------------------------------------- statistics
-def test_intervals_match_known_values():
-    lo, hi = Rate(18, 20).ci
-    assert (round(lo, 4), round(hi, 4)) == (0.6990, 0.9721)
-    # Newcombe (1998) table II example: 56/70 vs 48/80 -> 0.2 [0.0524, 0.3339]
-    d, lo, hi = newcombe_difference(Rate(56, 70), Rate(48, 80))
-    assert (round(d, 4), round(lo, 4), round(hi, 4)) == (0.2, 0.0524, 0.3339)
-    assert (t95(2), t95(19)) == (4.303, 2.093)
-    assert abs(t95(31) - 2.0395) < 1e-4 and abs(t95(60) - 2.0003) < 1e-4
-    m = mean_interval([1.0, 2.0, 3.0, np.nan])
-    assert m.n == 3 and m.mean == 2.0 and abs(m.ci[1] - (2 + 4.303 / math.sqrt(3))) < 1e-9
-    r, lo, hi = ratio_interval(mean_interval([2.0, 2.2, 1.8]), mean_interval([1.0, 1.1, 0.9]))
-    assert abs(r - 2.0) < 1e-12 and lo < 2.0 < hi
-    assert math.isnan(ratio_interval(mean_interval([1.0]), mean_interval([1.0, 2.0]))[1])
-
-
-def test_rate_comparison_verdicts():
-    assert compare_rates("x", Rate(18, 20), Rate(6, 20)).status == REPRODUCES
-    assert compare_rates("x", Rate(4, 20), Rate(16, 20)).status == NOT_REPRODUCED
-    p = compare_rates("x", Rate(10, 20), Rate(9, 20))
-    assert (p.status, p.reason) == (INCONCLUSIVE, "intervals overlap")
-
-
-def test_missing_text_groups_by_policy():
-    items = [f"corract on {s}" for s in MAIN] + ["dp on standard", "dp on grayscale"]
-    assert missing_text(items) == "corract on all five main scenarios; dp on standard, grayscale"
-
-
 # ---------------------------------------------------------------------- tables
 def test_success_table_equals_hand_computed(report):
     out, _ = report

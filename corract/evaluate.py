@@ -1,8 +1,9 @@
-"""Closed-loop evaluation: seeded episodes of one policy on one scenario, in worker processes.
+"""Closed-loop evaluation: seeded episodes of one policy on one scenario, over worker processes.
 
 `evaluate(spec)` runs every (cell, seed) episode of an `EvalSpec` (each in its own env reset,
-so results do not depend on which worker ran it or on the worker count: every worker uses one
-torch thread and the episode seed fixes the env and DP's sampling noise) and returns one row per
+so results do not depend on which worker ran it or on the worker count: every worker, this
+process or a spawned one, uses one torch thread and the episode seed fixes the env and DP's
+sampling noise) and returns one row per
 episode plus the traces of the first `keep_traces` episodes (chunks, efforts, reaction torque)
 for the figures. `summarize(rows)` gives the rates with 95% Wilson intervals and the means that
 DVC reads as metrics. The loop and the latency model are `corract.rollout`'s.
@@ -13,6 +14,8 @@ from __future__ import annotations
 import functools
 import hashlib
 import multiprocessing as mp
+import queue
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -262,9 +265,17 @@ def action_bounds() -> tuple[list[float], list[float]]:
 def evaluate(
     spec: EvalSpec, workers: int = 2, progress: Callable[[dict[str, Any]], None] | None = None
 ) -> list[dict[str, Any]]:
-    """Run every episode of `spec`; results in episode order, whatever the worker count."""
+    """Run every episode of `spec`; results in episode order, whatever the worker count.
+
+    With `workers` = n > 1 this process is one of the n workers (in a thread) and n - 1 are
+    spawned. Measured on 2 cores (`bench/eval_throughput.py`): a spawned worker takes 2.8 s to
+    import torch and PyBullet and build its env, against 0.5 s here where torch is loaded.
+    Running episodes here covers that start-up. Each worker holds one episode at a time and
+    takes the next when it is done, so the work balances as the episodes' lengths vary.
+    """
     tasks = spec.episodes()
-    if workers <= 1 or len(tasks) <= 1:
+    n = min(workers, len(tasks))
+    if n <= 1:
         _init_worker(spec)
         try:
             out = []
@@ -275,14 +286,61 @@ def evaluate(
             return out
         finally:
             _close_worker()
+    todo = iter(tasks)
+    lock = threading.Lock()
+    stop = threading.Event()  # set when the caller leaves: no episode starts after that
+
+    def take() -> tuple[int, int | None, int] | None:
+        with lock:
+            return None if stop.is_set() else next(todo, None)
+
+    done: queue.Queue = queue.Queue()  # (source, result or exception); source "here" or "pool"
+
+    def here() -> None:
+        try:
+            _init_worker(spec)
+            while (task := take()) is not None:
+                done.put(("here", _episode(task)))
+        except BaseException as exc:  # re-raised by the caller's thread below
+            done.put(("here", exc))
+        finally:
+            _close_worker()
+            done.put(("here", None))
+
     ctx = mp.get_context("spawn")  # PyBullet and torch state never cross a fork
-    out = []
-    with ctx.Pool(min(workers, len(tasks)), initializer=_init_worker, initargs=(spec,)) as pool:
-        for result in pool.imap(_episode, tasks):
-            out.append(result)
-            if progress is not None:
-                progress(result)
+    out: list[dict[str, Any]] = []
+    with ctx.Pool(n - 1, initializer=_init_worker, initargs=(spec,)) as pool:
+
+        def submit() -> None:
+            task = take()
+            if task is not None:
+                put = functools.partial(_tagged_put, done, "pool")
+                pool.apply_async(_episode, (task,), callback=put, error_callback=put)
+
+        for _ in range(n - 1):  # one episode per spawned worker at a time
+            submit()
+        thread = threading.Thread(target=here, name="corract-eval", daemon=True)
+        thread.start()
+        try:
+            while len(out) < len(tasks):
+                source, result = done.get()
+                if isinstance(result, BaseException):
+                    raise result
+                if result is None:  # this process's thread has finished its share
+                    continue
+                if source == "pool":
+                    submit()
+                out.append(result)
+                if progress is not None:
+                    progress(result)
+        finally:
+            stop.set()  # on an error, the thread ends after its current episode
+            thread.join()
     return sorted(out, key=lambda r: r["index"])
+
+
+def _tagged_put(q: queue.Queue, source: str, result: Any) -> None:
+    q.put((source, result))
 
 
 def _close_worker() -> None:

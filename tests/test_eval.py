@@ -217,6 +217,54 @@ def test_rows_are_identical_for_one_and_two_workers(tmp_path, act_file):
     ]
 
 
+def _spec(smoke, act_file, n: int):
+    from corract.evaluate import EvalSpec
+
+    seeds = tuple(range(7, 7 + n))
+    return EvalSpec("act", str(act_file), "standard", (None,), seeds, smoke.sim, 1, 0.0, record=0)
+
+
+@pytest.mark.slow
+def test_this_process_is_one_of_the_workers(smoke, act_file, monkeypatch):
+    """With 2 workers one process is spawned and this one runs episodes too (while the other
+    starts): every episode runs once, in either, and rows come back in episode order."""
+    import threading
+
+    from corract import evaluate as ev
+
+    ran_here: list[int] = []
+    original = ev._episode
+
+    def here(task):
+        ran_here.append(task[0])
+        return original(task)
+
+    monkeypatch.setattr(ev, "_episode", here)  # spawned workers import the original
+    threads = threading.active_count()
+    out = ev.evaluate(_spec(smoke, act_file, 4), workers=2)
+    assert [r["index"] for r in out] == [0, 1, 2, 3]
+    assert 1 <= len(ran_here) < 4, ran_here  # both processes ran episodes
+    assert [r["row"]["seed"] for r in out] == [7, 8, 9, 10]
+    assert ev._WORKER == {} and threading.active_count() == threads
+
+
+@pytest.mark.slow
+def test_an_error_in_a_worker_stops_the_evaluation(smoke, act_file, monkeypatch):
+    import threading
+
+    from corract import evaluate as ev
+
+    def fail(task):
+        raise RuntimeError(f"episode {task[0]} failed")
+
+    monkeypatch.setattr(ev, "_episode", fail)  # this process's share fails
+    threads = threading.active_count()
+    with pytest.raises(RuntimeError, match="failed"):
+        ev.evaluate(_spec(smoke, act_file, 3), workers=2)
+    # nothing left behind: the thread has ended and the worker state is cleared
+    assert ev._WORKER == {} and threading.active_count() == threads
+
+
 def test_params_inference_applies_at_evaluation(tmp_path, act_file):
     """The policy file stores the settings it was trained with (aggregation on); `corract eval`
     executes with params' `inference` instead, and records what it used."""

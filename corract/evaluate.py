@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import multiprocessing as mp
+import os
 import queue
 import threading
 from collections.abc import Callable
@@ -169,6 +170,7 @@ def _episode(task: tuple[int, int | None, int]) -> dict[str, Any]:
     keep = index < spec.keep_traces
     return {
         "index": index,
+        "pid": os.getpid(),  # which worker ran it (not part of the row: rows never depend on it)
         "row": row,
         "trace": extra if keep else None,
         "frames": trace.frames if index < spec.record else [],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -225,42 +226,32 @@ def _spec(smoke, act_file, n: int):
 
 
 @pytest.mark.slow
-def test_this_process_is_one_of_the_workers(smoke, act_file, monkeypatch):
+def test_this_process_is_one_of_the_workers(smoke, act_file):
     """With 2 workers one process is spawned and this one runs episodes too (while the other
-    starts): every episode runs once, in either, and rows come back in episode order."""
+    starts); rows come back in episode order, and nothing is left running."""
+    import os
     import threading
 
     from corract import evaluate as ev
 
-    ran_here: list[int] = []
-    original = ev._episode
-
-    def here(task):
-        ran_here.append(task[0])
-        return original(task)
-
-    monkeypatch.setattr(ev, "_episode", here)  # spawned workers import the original
     threads = threading.active_count()
     out = ev.evaluate(_spec(smoke, act_file, 4), workers=2)
     assert [r["index"] for r in out] == [0, 1, 2, 3]
-    assert 1 <= len(ran_here) < 4, ran_here  # both processes ran episodes
     assert [r["row"]["seed"] for r in out] == [7, 8, 9, 10]
+    pids = [r["pid"] for r in out]
+    assert os.getpid() in pids and len(set(pids)) == 2, pids  # both processes ran episodes
     assert ev._WORKER == {} and threading.active_count() == threads
 
 
-@pytest.mark.slow
-def test_an_error_in_a_worker_stops_the_evaluation(smoke, act_file, monkeypatch):
+def test_an_error_in_a_worker_stops_the_evaluation(smoke, act_file, tmp_path):
     import threading
 
     from corract import evaluate as ev
 
-    def fail(task):
-        raise RuntimeError(f"episode {task[0]} failed")
-
-    monkeypatch.setattr(ev, "_episode", fail)  # this process's share fails
+    spec = dataclasses.replace(_spec(smoke, act_file, 3), checkpoint=str(tmp_path / "none.ckpt"))
     threads = threading.active_count()
-    with pytest.raises(RuntimeError, match="failed"):
-        ev.evaluate(_spec(smoke, act_file, 3), workers=2)
+    with pytest.raises(FileNotFoundError):
+        ev.evaluate(spec, workers=2)
     # nothing left behind: the thread has ended and the worker state is cleared
     assert ev._WORKER == {} and threading.active_count() == threads
 

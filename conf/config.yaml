@@ -161,8 +161,8 @@ train:
   checkpoint_every_n_steps: 0
   resume: true
   # Closed-loop evaluation during training: every eval_every_epochs epochs (0: off) a few
-  # episodes of eval_scenario (1 worker, latency 0), logged as eval/success at the step. Off by
-  # default (each episode costs a full 30 s rollout); the cpu profile turns it on. Seeds from
+  # episodes of eval_scenario (eval.workers workers, latency 0), logged as eval/success at the
+  # step. Off by default (each episode costs a full 30 s rollout); the cpu profile turns it on. Seeds from
   # eval_seed_offset: validation seeds, apart from the demonstrations' (seed + 0..episodes-1)
   # and the test seeds (eval.seed_offset), so this curve never looks at the test episodes.
   eval_every_epochs: 0

@@ -91,11 +91,12 @@ class ClosedLoopEval(Callback):
     """Every `every` epochs, a short closed-loop evaluation of the policy being trained.
 
     The policy (its training weights; DP's EMA weights, as it samples with them) is saved to a
-    temporary file with `save_policy` and run by `corract.evaluate.evaluate` (one worker, in this
-    process) for `episodes` seeds from `train.eval_seed_offset` on `scenario`, latency 0. The
-    success rate is logged as `eval/success` at the global step, on rank zero, and kept in
-    `history` ((step, rate) pairs). Validation seeds, disjoint from the demonstrations' and from
-    `corract eval`'s test seeds (checked when params load).
+    temporary file with `save_policy` and run by `corract.evaluate.evaluate` (`eval.workers`
+    workers: this process and the others spawned, as `corract eval` runs) for `episodes` seeds
+    from `train.eval_seed_offset` on `scenario`, latency 0. The success rate is logged as
+    `eval/success` at the global step, on rank zero, and kept in `history` ((step, rate) pairs).
+    Validation seeds, disjoint from the demonstrations' and from `corract eval`'s test seeds
+    (checked when params load).
 
     The evaluation must not change training: torch's thread count (the worker sets 1) and the
     random states it draws from are restored, and the policy returns to training mode.
@@ -143,7 +144,7 @@ class ClosedLoopEval(Callback):
                     record=0,
                     inference=p.inference,
                 )
-                rows = [r["row"] for r in evaluate(spec, workers=1)]
+                rows = [r["row"] for r in evaluate(spec, workers=p.eval.workers)]
         finally:
             policy.train(was_training)
             torch.set_num_threads(threads)

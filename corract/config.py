@@ -203,10 +203,10 @@ class TrainConfig:
     checkpoint_every_n_steps: int = 0
     resume: bool = True
     # Closed-loop evaluation during training (corract.train.ClosedLoopEval): every this many
-    # epochs (0: off) eval_episodes episodes of eval_scenario through corract.evaluate (1 worker,
-    # latency 0, seeds from eval_seed_offset), logged as eval/success at the step. Validation
-    # seeds: apart from the demonstrations' and from the test seeds (eval.seed_offset), so
-    # watching this curve (or picking a checkpoint by it) never looks at the test episodes.
+    # epochs (0: off) eval_episodes episodes of eval_scenario through corract.evaluate
+    # (eval.workers workers, latency 0, seeds from eval_seed_offset), logged as eval/success at
+    # the step. Validation seeds, apart from the demonstrations' and the test seeds
+    # (eval.seed_offset): picking a checkpoint by this curve never looks at the test episodes.
     eval_every_epochs: int = 0
     eval_episodes: int = 3
     eval_scenario: str = "standard"

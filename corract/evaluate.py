@@ -18,6 +18,7 @@ import os
 import queue
 import threading
 from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -311,13 +312,16 @@ def evaluate(
 
     ctx = mp.get_context("spawn")  # PyBullet and torch state never cross a fork
     out: list[dict[str, Any]] = []
-    with ctx.Pool(n - 1, initializer=_init_worker, initargs=(spec,)) as pool:
+    # concurrent.futures, not multiprocessing.Pool: a worker that dies (killed, out of memory)
+    # fails its episode with BrokenProcessPool, where Pool would wait for it for ever
+    with ProcessPoolExecutor(
+        n - 1, mp_context=ctx, initializer=_init_worker, initargs=(spec,)
+    ) as pool:
 
         def submit() -> None:
             task = take()
             if task is not None:
-                put = functools.partial(_tagged_put, done, "pool")
-                pool.apply_async(_episode, (task,), callback=put, error_callback=put)
+                pool.submit(_episode, task).add_done_callback(functools.partial(_put_outcome, done))
 
         for _ in range(n - 1):  # one episode per spawned worker at a time
             submit()
@@ -338,11 +342,16 @@ def evaluate(
         finally:
             stop.set()  # on an error, the thread ends after its current episode
             thread.join()
+            pool.shutdown(wait=True, cancel_futures=True)
     return sorted(out, key=lambda r: r["index"])
 
 
-def _tagged_put(q: queue.Queue, source: str, result: Any) -> None:
-    q.put((source, result))
+def _put_outcome(q: queue.Queue, future: Future) -> None:
+    """A spawned worker's episode: its result, or the exception it raised (or its death)."""
+    if future.cancelled():  # left over when the caller stopped on an error
+        return
+    exc = future.exception()
+    q.put(("pool", exc if exc is not None else future.result()))
 
 
 def _close_worker() -> None:

@@ -256,6 +256,26 @@ def test_an_error_in_a_worker_stops_the_evaluation(smoke, act_file, tmp_path):
     assert ev._WORKER == {} and threading.active_count() == threads
 
 
+@pytest.mark.slow
+def test_a_worker_that_dies_fails_the_evaluation_instead_of_hanging(smoke, act_file):
+    """A spawned worker killed mid-run (as the kernel's OOM killer would) fails its episode with
+    BrokenProcessPool; multiprocessing.Pool would wait for that episode for ever."""
+    import multiprocessing
+    import os
+    import signal
+    from concurrent.futures.process import BrokenProcessPool
+
+    from corract import evaluate as ev
+
+    def kill_the_other_worker(result):
+        for child in multiprocessing.active_children():
+            os.kill(child.pid, signal.SIGKILL)
+
+    with pytest.raises(BrokenProcessPool):
+        ev.evaluate(_spec(smoke, act_file, 4), workers=2, progress=kill_the_other_worker)
+    assert ev._WORKER == {}
+
+
 def test_params_inference_applies_at_evaluation(tmp_path, act_file):
     """The policy file stores the settings it was trained with (aggregation on); `corract eval`
     executes with params' `inference` instead, and records what it used."""

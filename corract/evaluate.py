@@ -3,10 +3,10 @@
 `evaluate(spec)` runs every (cell, seed) episode of an `EvalSpec` (each in its own env reset,
 so results do not depend on which worker ran it or on the worker count: every worker, this
 process or a spawned one, uses one torch thread and the episode seed fixes the env and DP's
-sampling noise) and returns one row per
-episode plus the traces of the first `keep_traces` episodes (chunks, efforts, reaction torque)
-for the figures. `summarize(rows)` gives the rates with 95% Wilson intervals and the means that
-DVC reads as metrics. The loop and the latency model are `corract.rollout`'s.
+sampling noise) and returns one row per episode plus the traces of the first `keep_traces`
+episodes (chunks, efforts, reaction torque) for the figures. `summarize(rows)` gives the rates
+with 95% Wilson intervals and the means that DVC reads as metrics. The loop and the latency
+model are `corract.rollout`'s.
 """
 
 from __future__ import annotations

@@ -80,6 +80,7 @@ policy:
     relative_dims: []
     state_velocity: false
     state_effort: []
+    shift_pixels: 0
   corract:
     d_model: 128
     dim_feedforward: 512
@@ -99,6 +100,7 @@ policy:
     relative_dims: []
     state_velocity: false
     state_effort: []
+    shift_pixels: 0
     n_cost_latents: 2
     n_cost_blocks: 3
     cost_scale: true

@@ -96,6 +96,9 @@ policy:
     # dims of the efforts the proprio token also reads (J1..J6 torques, then the finger force:
     # 6); []: none (ACT)
     state_effort: []
+    # training only: each sample's images shifted by up to this many pixels (replicate padding;
+    # a camera's current and previous frames alike); 0: none (ACT)
+    shift_pixels: 0
   corract:
     <<: *act_paper
     n_cost_latents: 2

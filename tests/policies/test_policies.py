@@ -266,3 +266,49 @@ def test_features_take_any_camera_names_in_their_own_order(smoke_features) -> No
     ):
         with pytest.raises(ValueError, match=match):
             PolicyFeatures(**{**dataclasses.asdict(f), "cameras": bad})
+
+
+def test_shift_moves_current_and_previous_frames_alike_in_training_only(
+    smoke_features, make_batch
+) -> None:
+    """`shift_pixels` s: each sample's images are the originals moved by one (dy, dx) in -s..s
+    with edges replicated, the same for a camera's current and previous frame (no fake motion);
+    evaluation never shifts."""
+    policy = _policy("corract", "smoke", smoke_features, shift_pixels=2)
+    batch = make_batch(smoke_features, 4, prev_cameras=policy.prev_cameras)
+    torch.manual_seed(0)
+    out = policy.shifted(batch)
+    cam = smoke_features.correlation_camera
+
+    def moved(x, dy, dx):  # (3, H, W) moved by (dy, dx), edges replicated
+        h, w = x.shape[-2:]
+        rows = (torch.arange(h) + dy).clamp(0, h - 1)
+        cols = (torch.arange(w) + dx).clamp(0, w - 1)
+        return x[:, rows][:, :, cols]
+
+    offsets = [(dy, dx) for dy in range(-2, 3) for dx in range(-2, 3)]
+    seen = set()
+    for i in range(4):
+        found = [
+            o
+            for o in offsets
+            if torch.equal(out["images"][cam][i], moved(batch["images"][cam][i], *o))
+        ]
+        assert len(found) == 1, found  # random images: exactly one offset fits
+        assert torch.equal(
+            out["prev_images"][cam][i], moved(batch["prev_images"][cam][i], *found[0])
+        )
+        seen.add(found[0])
+    assert seen != {(0, 0)}  # it does move
+    assert batch["images"][cam].shape == out["images"][cam].shape
+
+    calls = []
+    policy.shifted = lambda b: calls.append(1) or b
+    policy.eval()
+    policy.compute_loss(batch)
+    assert calls == []  # validation and inference see the frames as they are
+    policy.train()
+    policy.compute_loss(batch)
+    assert calls == [1]
+    with pytest.raises(ValueError, match="shift_pixels"):
+        _policy("act", "smoke", smoke_features, shift_pixels=-1)

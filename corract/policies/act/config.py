@@ -54,6 +54,11 @@ class ACTConfig:
     # Dims of `effort` (the joint torques J1..J6, then the finger force: dim 6) that the proprio
     # token also reads, normalised by the pair cache's effort statistics. () (ACT): none.
     state_effort: tuple[int, ...] = ()
+    # Training only: every sample's images shifted by a random -s..s pixels in x and y, edges
+    # replicated (DrQ's random shift for encoders trained from scratch on few demonstrations);
+    # a camera's current and previous frames shift alike, so the shift adds no motion. 0 (ACT):
+    # none. Inference never shifts.
+    shift_pixels: int = 0
 
     def __post_init__(self) -> None:
         if self.d_model < 1 or self.dim_feedforward < 1:
@@ -72,5 +77,7 @@ class ACTConfig:
             raise ValueError("kl_weight must be non-negative")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError("dropout must be in [0, 1)")
+        if self.shift_pixels < 0:
+            raise ValueError("shift_pixels must be >= 0 (0: no shift)")
         if self.backbone_layers not in (3, 4):
             raise ValueError("backbone_layers must be 3 (truncated after layer3) or 4 (full)")

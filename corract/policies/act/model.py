@@ -145,7 +145,28 @@ class ACTPolicy(Policy):
         return self.head(hs)  # (B, k, D)
 
     # ----- interface -------------------------------------------------------------------------
+    def shifted(self, batch: dict[str, Any]) -> dict[str, Any]:
+        """The batch with every sample's images shifted by -s..s pixels (`shift_pixels`)."""
+        s = self.config.shift_pixels
+        out = dict(batch)
+        for key in ("images", "prev_images"):
+            if key in batch:
+                out[key] = dict(batch[key])
+        for cam, img in batch["images"].items():
+            b, _, h, w = img.shape  # (B, 3, H, W)
+            dy, dx = torch.randint(-s, s + 1, (2, b, 1), device=img.device)  # (B, 1) each
+            rows = (torch.arange(h, device=img.device) + dy).clamp(0, h - 1)  # (B, H)
+            cols = (torch.arange(w, device=img.device) + dx).clamp(0, w - 1)  # (B, W)
+            n = torch.arange(b, device=img.device)[:, None, None]
+            for key in ("images", "prev_images"):
+                if cam in out.get(key, {}):
+                    x = batch[key][cam][n, :, rows[:, :, None], cols[:, None, :]]  # (B, H, W, 3)
+                    out[key][cam] = x.permute(0, 3, 1, 2).contiguous()  # (B, 3, H, W)
+        return out
+
     def compute_loss(self, batch: dict[str, Any]) -> dict[str, Tensor]:
+        if self.training and self.config.shift_pixels > 0:
+            batch = self.shifted(batch)
         action = batch["action"][:, : self.features.chunk_size]
         is_pad = batch["action_is_pad"][:, : self.features.chunk_size].bool()
         action_n = self.norm_action(action, batch["qpos"])

@@ -1,12 +1,13 @@
-"""The whole pipeline at the smoke profile: `dvc repro` in a temporary copy, timed per stage.
+"""The whole pipeline at the smoke profile: `make repro` in a temporary copy, timed per stage.
 
     .venv/bin/python bench/smoke_repro.py --out results/bench/smoke_repro.json
 
 It copies the repository's files (tracked, and untracked ones git does not ignore: the code as it
 stands, never data/, models/ or mlflow.db) into a temporary folder, composes the smoke profile
 there (`corract params use smoke`), removes the copy's dvc.lock so that every stage runs, runs
-`dvc repro` and then `dvc repro` again, and writes the wall time of each stage (from the moment
-DVC announces it to the next announcement), the total, and the time of the second, no-op run.
+`make repro` (as the README says, with this interpreter's venv) and then `dvc repro`, and
+writes the wall time of each stage (from the moment DVC announces it to the next announcement),
+the total, and the time of the second, no-op run.
 Targets (issue 8/9): the smoke pipeline in at most 300 s on the 2-core machine, a second
 `dvc repro` in at most 15 s. The repository itself is never written to.
 tests/test_pipeline_smoke.py runs the same functions and checks what the run produced (not how
@@ -86,11 +87,31 @@ def run(args: list[str], cwd: Path, env: dict, timeout: float = 600) -> str:
     return res.stdout
 
 
-def timed_repro(copy: Path, env: dict, timeout: float = 1800) -> dict:
-    """`dvc repro` in `copy`: its output, the stages it ran with their seconds, and the total."""
+def make_repro_command() -> list[str]:
+    """`make repro` as a user types it, with this interpreter's venv as the Makefile's VENV.
+
+    `-o` marks the venv's install stamp as up to date, so the copy never reinstalls the project
+    (an editable install would then point at the copy).
+    """
+    venv = Path(sys.executable).parent.parent
+    return [
+        "make",
+        "--no-print-directory",
+        f"VENV={venv}",
+        "-o",
+        f"{venv}/.corract-installed",
+        "repro",
+    ]
+
+
+def timed_repro(copy: Path, env: dict, cmd: list[str] | None = None, timeout: float = 1800) -> dict:
+    """`cmd` (default `dvc repro`) in `copy`: its output, the stages it ran with their seconds,
+    and the total. A stage's seconds run from its announcement to the next one, so of two stages
+    that `make repro` trains side by side the first reads near 0 and the second holds both."""
+    cmd = cmd or ["dvc", "repro"]
     t0 = time.perf_counter()
     proc = subprocess.Popen(
-        ["dvc", "repro"],
+        cmd,
         cwd=copy,
         env=env,
         stdout=subprocess.PIPE,
@@ -113,19 +134,20 @@ def timed_repro(copy: Path, env: dict, timeout: float = 1800) -> dict:
     total = time.perf_counter() - t0
     output = "".join(lines)
     if rc != 0:
-        raise AssertionError(f"dvc repro (exit {rc}) in {copy}:\n{output[-20000:]}")
+        raise AssertionError(f"{' '.join(cmd)} (exit {rc}) in {copy}:\n{output[-20000:]}")
     ends = [t for _, t in starts[1:]] + ([total] if starts else [])
     stages = {name: round(end - start, 1) for (name, start), end in zip(starts, ends, strict=True)}
     return {"output": output, "stages": stages, "seconds": round(total, 1)}
 
 
 def smoke_pipeline(workdir: Path) -> dict:
-    """Copy, compose smoke, `dvc repro` twice. Returns both runs and the copy's path."""
+    """Copy, compose smoke, `make repro`, then `dvc repro` (which must run nothing). Returns
+    both runs and the copy's path."""
     copy = copy_repository(workdir / "repo")
     (copy / "dvc.lock").unlink(missing_ok=True)  # from nothing: every stage runs
     env = copy_env(copy)
     run(["corract", "params", "use", "smoke"], copy, env)
-    first = timed_repro(copy, env)
+    first = timed_repro(copy, env, make_repro_command())
     second = timed_repro(copy, env)
     return {"copy": copy, "env": env, "first": first, "second": second}
 

@@ -1,4 +1,4 @@
-"""`dvc repro` of the whole pipeline at the smoke profile, in a temporary copy of the repository.
+"""`make repro` of the whole pipeline at the smoke profile, in a temporary copy of the repository.
 
 Every stage of dvc.yaml (record, ingest, pairs, train x3, bench, limits, evaluate over every
 policy x scenario, report) runs on the copy's code (bench/smoke_repro.py does the copying and

@@ -37,28 +37,41 @@ test: setup lint
 test-pipeline: setup  # `make repro` of the whole smoke pipeline in a temporary copy (~5 min)
 	$(VENV)/bin/pytest -q -m pipeline -n 0 tests/test_pipeline_smoke.py
 
-# `make repro` trains the policies in SIDE_BY_SIDE at the same time, one intra-op thread each,
-# then runs the rest of `dvc repro` (the other trainings at torch's default threads). On the
-# 2-core AMD EPYC with AVX512_BF16 of stops 28-30, corract trained faster at one thread beside
-# another training than alone at two (27 against 23 samples/s, results/hold-chase/ and stop 30's
-# repro), so act and corract side by side cost about the slower one's time, not the sum.
-# `make repro SIDE_BY_SIDE=` runs every stage in turn. DVC releases its repo lock while a stage's
-# command runs (--wait-for-lock waits for the other process at the start and end of each), the
-# MLflow database is created once beforehand, and each side stage runs with --single-item: its
-# inputs are up to date by then, and a second process checking `pairs` while the first reads
-# it fails on DVC's lock of that output (treeverse/dvc#5795).
-SIDE_BY_SIDE ?= act corract
+# `make repro` runs the pipeline as a small make DAG, REPRO_JOBS jobs at a time (default 2: this
+# machine's cores). First `dvc repro pairs bench limits`, with nothing beside it, so the latency
+# the bench stage measures (and evaluate models) is an idle machine's. Then each policy's training,
+# and its evaluations once its training is done, each one job: act and corract train together at
+# one intra-op thread each, dp starts on the core act frees, and a policy's 7 evaluate stages
+# start when its training ends and a job is free (evaluation workers always run at one thread).
+# Last, `dvc repro` runs the report. Why: with act and corract alone side by side (stop 33), a
+# core idled while corract finished at one thread, and no episode ran before dp had trained; the
+# evaluations are a third of the study. `make repro REPRO_JOBS=1` runs every stage in turn.
+# DVC releases its repo lock while a stage's command runs (--wait-for-lock waits for the other
+# process at the start and end of each), the MLflow database is created once beforehand, and
+# each job runs with --single-item: its inputs are up to date by then, and a second process
+# checking `pairs` while the first reads it fails on DVC's lock of that output
+# (treeverse/dvc#5795). The training matrix of dvc.yaml, in the order the trainings start:
+REPRO_POLICIES := act corract dp
+REPRO_JOBS ?= 2
 
 repro: setup
-	$(VENV)/bin/dvc repro pairs
-ifneq ($(strip $(SIDE_BY_SIDE)),)
+	$(VENV)/bin/dvc repro pairs bench limits
+ifneq ($(strip $(REPRO_JOBS)),1)
 	$(VENV)/bin/corract train init-tracking
-	$(MAKE) --no-print-directory -j$(words $(SIDE_BY_SIDE)) $(addprefix side-train-,$(SIDE_BY_SIDE))
+	$(MAKE) --no-print-directory -j$(REPRO_JOBS) \
+		$(addprefix repro-train-,$(REPRO_POLICIES)) $(addprefix repro-evaluate-,$(REPRO_POLICIES))
 endif
 	$(VENV)/bin/dvc repro
 
-side-train-%: setup
+repro-train-%: setup
 	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(VENV)/bin/dvc --wait-for-lock repro --single-item train@$*
+
+# a policy left out of params' eval.policies has no evaluate stage: nothing to run
+repro-evaluate-%: repro-train-%
+	@if $(VENV)/bin/dvc stage list --name-only | grep -q '^evaluate@$*-'; then \
+		echo "dvc repro --single-item --glob 'evaluate@$*-*'"; \
+		$(VENV)/bin/dvc --wait-for-lock repro --single-item --glob 'evaluate@$*-*'; \
+	fi
 
 clean:
 	rm -rf .pytest_cache .ruff_cache

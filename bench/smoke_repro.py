@@ -106,8 +106,8 @@ def make_repro_command() -> list[str]:
 
 def timed_repro(copy: Path, env: dict, cmd: list[str] | None = None, timeout: float = 1800) -> dict:
     """`cmd` (default `dvc repro`) in `copy`: its output, the stages it ran with their seconds,
-    and the total. A stage's seconds run from its announcement to the next one, so of two stages
-    that `make repro` trains side by side the first reads near 0 and the second holds both."""
+    and the total. A stage's seconds run from its announcement to the next one's, so where
+    `make repro` runs two stages at once they time the schedule, not the stage."""
     cmd = cmd or ["dvc", "repro"]
     t0 = time.perf_counter()
     proc = subprocess.Popen(

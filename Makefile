@@ -43,11 +43,11 @@ test-pipeline: setup  # `make repro` of the whole smoke pipeline in a temporary 
 # and its evaluations once its training is done, each one job: act and corract train together at
 # one intra-op thread each, dp starts on the core act frees, and a policy's 7 evaluate stages
 # start when its training ends and a job is free (evaluation workers always run at one thread).
-# Last, `dvc repro` runs the report. Why: with stop 32's schedule (act and corract side by side,
-# then every other stage in turn) a core would have idled for 19 min in stop 33 (act ended 19 min
-# before corract, which runs at one thread),
-# and no episode ran before dp had trained, though the evaluations are a third of the study;
-# stop 33's study took 121 min this way, stop 30's 159.5 min with every stage in turn. `make repro REPRO_JOBS=1` runs every stage in turn.
+# Last, `dvc repro` runs the report. Why: under stop 32's schedule (act and corract side by
+# side, then every other stage in turn) a core would have idled for 19 min in stop 33 (act ended
+# 19 min before corract, which runs at one thread), and no episode would run before dp had
+# trained, though the evaluations are a third of the study. Stop 33's study took 121 min this
+# way, stop 30's 159.5 min with every stage in turn. `make repro REPRO_JOBS=1` runs them in turn.
 # DVC releases its repo lock while a stage's command runs (--wait-for-lock waits for the other
 # process at the start and end of each), the MLflow database is created once beforehand, and
 # each job runs with --single-item: its inputs are up to date by then, and a second process

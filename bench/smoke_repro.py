@@ -6,8 +6,9 @@ It copies the repository's files (tracked, and untracked ones git does not ignor
 stands, never data/, models/ or mlflow.db) into a temporary folder, composes the smoke profile
 there (`corract params use smoke`), removes the copy's dvc.lock so that every stage runs, runs
 `make repro` (as the README says, with this interpreter's venv) and then `dvc repro`, and
-writes the wall time of each stage (from the moment DVC announces it to the next announcement),
-the total, and the time of the second, no-op run.
+writes the wall time of each stage (from the moment DVC announces it to the next announcement:
+where `make repro` runs two stages at once, that times the schedule, not the stage), the
+total, and the time of the second, no-op run.
 Targets (issue 8/9): the smoke pipeline in at most 300 s on the 2-core machine, a second
 `dvc repro` in at most 15 s. The repository itself is never written to.
 tests/test_pipeline_smoke.py runs the same functions and checks what the run produced (not how

@@ -62,14 +62,29 @@ def _differences(a: Any, b: Any, prefix: str = "") -> list[str]:
     return [] if a == b else [prefix or "(all)"]
 
 
+# The key under which a Lightning checkpoint of `fit` keeps the MLflow run it was logged to, so
+# the run that resumes it logs on to the same run (one run, every step) rather than a new one.
+RUN_ID_KEY = "mlflow_run_id"
+
+
+@dataclasses.dataclass(frozen=True)
+class ResumePoint:
+    """What `resume_check` found: `step` is None when the checkpoint cannot be resumed (`why`
+    says why); `run_id` is the tracking run the checkpoint was logged to, if any."""
+
+    step: int | None
+    why: str = ""
+    run_id: str | None = None
+
+
 def resume_check(
     last: Path,
     key: dict[str, Any],
     module: nn.Module,
     epochs: int | None = None,
     max_steps: int = -1,
-) -> tuple[int | None, str]:
-    """(the checkpoint's global step, "") when `last` can be resumed by this run, else (None, why).
+) -> ResumePoint:
+    """Whether `last` can be resumed by this run: its global step (and tracking run), else why not.
 
     A checkpoint past this run's plan (more than `epochs` epochs or `max_steps` steps in) is not
     resumed: Lightning would stop at once and the shorter plan would export the longer run's
@@ -79,18 +94,20 @@ def resume_check(
     try:
         ckpt = torch.load(last, map_location="cpu", weights_only=True)
     except Exception as err:
-        return None, f"unreadable ({type(err).__name__}: {str(err)[:200]})"
+        return ResumePoint(None, f"unreadable ({type(err).__name__}: {str(err)[:200]})")
     saved = (ckpt.get("hyper_parameters") or {}).get("resume_key")
     if saved != key:
         diff = _differences(saved, key) if isinstance(saved, dict) else ["(no resume key)"]
         more = f" and {len(diff) - 5} more" if len(diff) > 5 else ""
-        return None, f"made with another configuration ({', '.join(diff[:5])}{more} differ)"
+        why = f"made with another configuration ({', '.join(diff[:5])}{more} differ)"
+        return ResumePoint(None, why)
     shapes = lambda sd: {k: tuple(v.shape) for k, v in sd.items()}
     if shapes(ckpt.get("state_dict") or {}) != shapes(module.state_dict()):
-        return None, "its parameters do not fit this model (the model's code changed)"
+        return ResumePoint(None, "its parameters do not fit this model (the model's code changed)")
     step, epoch = int(ckpt.get("global_step", 0)), int(ckpt.get("epoch", 0))
     if epochs is not None and epoch > epochs:
-        return None, f"it is {epoch} epochs in, past this run's {epochs}"
+        return ResumePoint(None, f"it is {epoch} epochs in, past this run's {epochs}")
     if max_steps > 0 and step > max_steps:
-        return None, f"it is {step} steps in, past this run's max_steps {max_steps}"
-    return step, ""
+        return ResumePoint(None, f"it is {step} steps in, past this run's max_steps {max_steps}")
+    run_id = ckpt.get(RUN_ID_KEY)
+    return ResumePoint(step, "", run_id if isinstance(run_id, str) and run_id else None)

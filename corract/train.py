@@ -42,7 +42,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -62,7 +62,7 @@ from corract.callbacks import ClosedLoopEval, EpochSummary
 from corract.config import Params, RecipeConfig, TrainConfig
 from corract.data.atomic import write_json
 from corract.host import StealMeter
-from corract.resume import checkpoint_dir, resume_check, resume_key
+from corract.resume import RUN_ID_KEY, ResumePoint, checkpoint_dir, resume_check, resume_key
 
 
 class PolicyModule(L.LightningModule):
@@ -99,6 +99,11 @@ class PolicyModule(L.LightningModule):
         self.epoch_sums: dict[str, dict[str, torch.Tensor]] = {"train": {}, "val": {}}
         self.epoch_counts: dict[str, int] = {"train": 0, "val": 0}
         self.val_done_at_step = -1  # global step at which the last full validation ended
+        self.tracking_run_id: str | None = None  # kept in Lightning checkpoints (see fit)
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        if self.tracking_run_id:
+            checkpoint[RUN_ID_KEY] = self.tracking_run_id
 
     def _step(self, batch: dict[str, Any], stage: str) -> torch.Tensor:
         out = self.policy.compute_loss(batch)
@@ -286,7 +291,7 @@ def fit(
     *,
     epochs: int | None = None,
     max_steps: int | None = None,
-    loggers: list | None = None,
+    loggers: list | Callable[[str | None], list] | None = None,
     progress: bool = True,
     extra: dict[str, Any] | None = None,
     callbacks: list[Callback] | None = None,
@@ -303,7 +308,10 @@ def fit(
         out: checkpoint path (default: <models_dir>/<policy>.ckpt); the metrics JSON goes beside
             it with the suffix `.json`, Lightning's checkpoints in `<stem>.lightning/`.
         epochs, max_steps: override params.train.
-        loggers: Lightning loggers (e.g. the MLflow logger from pipeline.tracking).
+        loggers: Lightning loggers, or a function that makes them once the resume is decided:
+            it gets the MLflow run id kept in the checkpoint being resumed (None when training
+            from scratch), so a resumed run logs on to its own run (pipeline.commands.train).
+            The first logger with a `run_id` (MLFlowLogger) is kept in the checkpoints.
         progress: show Lightning's progress bar and model summary.
         extra: stored in the checkpoint next to the weights (e.g. git commit, run id).
         callbacks: further Lightning callbacks.
@@ -344,17 +352,23 @@ def fit(
     last = ckpt_dir / "last.ckpt"
     resume_from: Path | None = None
     resumed_step = 0
+    point = ResumePoint(None)
     if last.exists():
-        step, why = (
+        point = (
             resume_check(last, key, module, cfg.epochs, cfg.max_steps)
             if cfg.resume
-            else (None, "train.resume: false")
+            else ResumePoint(None, "train.resume: false")
         )
-        if step is None:
-            _say(f"{policy_name}: not resuming from {last}: {why}; training from scratch")
+        if point.step is None:
+            _say(f"{policy_name}: not resuming from {last}: {point.why}; training from scratch")
         else:
-            resume_from, resumed_step = last, step
-            _say(f"{policy_name}: resuming from {last} at step {step}")
+            resume_from, resumed_step = last, point.step
+            _say(f"{policy_name}: resuming from {last} at step {point.step}")
+    if callable(loggers):
+        loggers = loggers(point.run_id if resume_from is not None else None)
+    module.tracking_run_id = next(
+        (lg.run_id for lg in loggers or () if isinstance(getattr(lg, "run_id", None), str)), None
+    )
     summary = EpochSummary()
     every = cfg.checkpoint_every_n_steps
     # The newest state only, as `last.ckpt`: the "top 1" without a monitor is the latest save.

@@ -140,12 +140,27 @@ def flat_params(params: Params, policy: str, **extra: Any) -> dict[str, Any]:
     return out
 
 
-def make_logger(params: Params, policy: str, kind: str = "train") -> Any:
-    """Lightning's MLFlowLogger for a run of `policy`, the experiment created beforehand."""
+def make_logger(params: Params, policy: str, kind: str = "train", run_id: str | None = None) -> Any:
+    """Lightning's MLFlowLogger for a run of `policy`, the experiment created beforehand.
+
+    `run_id`: log on to that run (a resumed training's), marked RUNNING again; when the store
+    has no such run (another store, or it was deleted) a new run starts, and this says so.
+    """
     from lightning.pytorch.loggers import MLFlowLogger
+    from mlflow import MlflowClient
+    from mlflow.exceptions import MlflowException
 
     uri = tracking_uri(params)
     ensure_experiment(uri)
+    if run_id is not None:
+        client = MlflowClient(tracking_uri=uri)
+        try:
+            client.get_run(run_id)
+        except MlflowException:
+            print(f"MLflow run {run_id} of the resumed checkpoint is not in {uri}: a new run")
+        else:
+            client.update_run(run_id, status="RUNNING")
+            return MLFlowLogger(tracking_uri=uri, run_id=run_id, log_model=False)
     return MLFlowLogger(
         experiment_name=EXPERIMENT,
         run_name=run_name(kind, policy, params.profile, params.train_seed),

@@ -95,7 +95,10 @@ def from_mlflow(
         for key, name in SERIES.items():
             hist = client.get_metric_history(row["run_id"], key)
             if hist:
-                pts = sorted((m.step, m.value) for m in hist)
+                # A resumed training logs on to its run and re-logs the steps between its
+                # checkpoint and the kill: per step, the value logged last stands.
+                latest = {m.step: m.value for m in sorted(hist, key=lambda m: m.timestamp)}
+                pts = sorted(latest.items())
                 steps, values = (np.array(v, float) for v in zip(*pts, strict=True))
                 curves.series.setdefault(policy, {})[name] = (steps, values)
     return curves

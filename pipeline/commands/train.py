@@ -6,7 +6,8 @@
 (`pipeline.tracking`). Every default comes from params.yaml; every path resolves against the
 working directory. Lightning's
 `last.ckpt` goes to `models/<P>.lightning/`; a rerun made with the same configuration resumes
-from it, otherwise it trains from scratch and prints why (`corract.train.fit`).
+from it, otherwise it trains from scratch and prints why (`corract.train.fit`). A resumed run
+logs on to the MLflow run its checkpoint names, so one run holds every step.
 
 Multi-GPU: set `train.accelerator: gpu`, `train.devices: N`, `train.strategy: ddp` in params and
 launch under torchrun: `torchrun --nproc_per_node N -m pipeline.cli train run --policy P`.
@@ -14,6 +15,7 @@ launch under torchrun: `torchrun --nproc_per_node N -m pipeline.cli train run --
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import typer
@@ -57,21 +59,28 @@ def run(
     from corract.train import fit
     from pipeline import tracking
 
-    logger = None
     extra: dict = {"git_commit": tracking.git_commit()}
-    if track:
-        logger = tracking.make_logger(params, policy)
-        logger.log_hyperparams(tracking.flat_params(params, policy, pairs=str(pairs), out=str(out)))
-        extra["mlflow_run_id"] = logger.run_id
+    made: list = []  # the MLflow logger, once fit has decided whether it resumes
     monitor = None
-    try:
-        if logger is not None:
+
+    def make_loggers(resumed_run_id: str | None) -> list:
+        """The MLflow logger: the resumed checkpoint's own run, or a new one set up here."""
+        nonlocal monitor
+        logger = tracking.make_logger(params, policy, run_id=resumed_run_id)
+        made.append(logger)
+        extra["mlflow_run_id"] = logger.run_id
+        if logger.run_id != resumed_run_id:  # a new run: its params, tags and input
+            flat = tracking.flat_params(params, policy, pairs=str(pairs), out=str(out))
+            logger.log_hyperparams(flat)
             logger.experiment.set_tag(
                 logger.run_id, "corract.load", tracking.LOAD_POLICY.format(name=out.name)
             )
             tracking.log_pairs_input(logger.experiment, logger.run_id, pairs)
-            monitor = tracking.system_metrics(logger.run_id, tracking.tracking_uri(params))
-            monitor.start()
+        monitor = tracking.system_metrics(logger.run_id, tracking.tracking_uri(params))
+        monitor.start()
+        return [logger]
+
+    try:
         result = fit(
             params,
             policy,
@@ -79,12 +88,15 @@ def run(
             out,
             epochs=epochs,
             max_steps=max_steps,
-            loggers=[logger] if logger is not None else None,
+            loggers=make_loggers if track else None,
             progress=progress,
             extra=extra,
         )
     except BaseException:
-        if logger is not None:  # errors before Trainer.fit would leave the run RUNNING
+        if track and not made:  # failed before fit made the logger: the attempt is a run too
+            with contextlib.suppress(Exception):  # the error raised below is the one to see
+                make_loggers(None)
+        for logger in made:  # errors before Trainer.fit would leave the run RUNNING
             logger.finalize("failed")
         raise
     finally:
@@ -93,7 +105,7 @@ def run(
     if result.checkpoint is None:  # a non-zero DDP rank: rank zero writes and logs
         return
     metrics_path = result.checkpoint.with_suffix(".json")
-    if logger is not None:
+    for logger in made:
         tracking.log_result(logger, result.metrics, [result.checkpoint, metrics_path])
     m = result.metrics
     val = f" val_loss {m['val_loss']:.4g}" if "val_loss" in m else ""

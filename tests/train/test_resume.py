@@ -43,6 +43,26 @@ fit(params, "act", pairs, out, epochs=EPOCHS, progress=False, callbacks=[Kill()]
 """.replace("EPOCHS", str(EPOCHS))
 
 
+# `corract train run` killed at a step (as SIGKILL): fit gets one more callback, nothing else
+_KILLED_CLI = """
+import os, sys
+import lightning as L
+import corract.train as train
+from pipeline.cli import app
+
+kill_at = int(sys.argv[1])
+
+class Kill(L.Callback):
+    def on_train_batch_end(self, trainer, *args):
+        if trainer.global_step == kill_at:
+            os._exit(17)
+
+fit = train.fit
+train.fit = lambda *a, **k: fit(*a, **{**k, "callbacks": [Kill()]})
+app(sys.argv[2:], prog_name="corract")
+"""
+
+
 class _FirstStep(L.Callback):
     """The global step at the first training batch of this process."""
 
@@ -142,3 +162,52 @@ def test_resumed_scheduler_and_ema_continue(name, tmp_path, smoke_params, pairs_
     saved = torch.load(checkpoint_dir(out) / "last.ckpt", map_location="cpu", weights_only=True)
     assert saved["lr_schedulers"][0]["last_epoch"] == 3
     assert Path(out).exists()
+
+
+def test_killed_cli_run_logs_on_to_its_own_mlflow_run(tmp_path, pairs_path, monkeypatch):
+    """A tracked `corract train run` killed part way and run again: one MLflow run holds every
+    step's loss, FINISHED, and is the run the policy file names (the report's learning curves
+    read it), not a second run that starts at the resumed step."""
+    from mlflow import MlflowClient
+    from typer.testing import CliRunner
+
+    from corract.policies.io import training_run_id
+    from corract.report.curves import from_mlflow
+    from pipeline import tracking
+    from pipeline.cli import app
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"  # its own store: one training's runs only
+    tracking.ensure_experiment(uri)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    params_file, out = tmp_path / "params.yaml", tmp_path / "act.ckpt"
+    use = ["params", "use", "smoke", "--set", "train.checkpoint_every_n_steps=3"]
+    res = CliRunner().invoke(app, [*use, "--out", str(params_file)])
+    assert res.exit_code == 0, res.output
+    args = ["train", "run", "--policy", "act", "--params", str(params_file), "--epochs"]
+    args += [str(EPOCHS), "--pairs", str(pairs_path), "--out", str(out), "--no-progress"]
+    script = tmp_path / "killed_cli.py"
+    script.write_text(textwrap.dedent(_KILLED_CLI))
+    killed = subprocess.run(
+        [sys.executable, str(script), "8", *args], capture_output=True, text=True, timeout=600
+    )
+    assert killed.returncode == 17, killed.stderr[-3000:]
+    client = MlflowClient(tracking_uri=uri)
+    exp = client.get_experiment_by_name(tracking.EXPERIMENT)
+    (first,) = client.search_runs([exp.experiment_id])
+    assert first.info.status == "RUNNING"  # killed: nothing marked it
+
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
+    assert "resuming from" in res.output and "at step 6" in res.output
+    (run,) = client.search_runs([exp.experiment_id])  # no second run
+    assert run.info.run_id == first.info.run_id and run.info.status == "FINISHED"
+    assert training_run_id(out) == run.info.run_id
+    hist = client.get_metric_history(run.info.run_id, "train/loss_step")
+    assert sorted({m.step for m in hist}) == list(range(PLANNED))  # both processes' steps
+    assert len(hist) > PLANNED  # step 6 was logged by the killed process and again
+
+    curves = from_mlflow(uri, "smoke", run_ids={"act": run.info.run_id})
+    steps, values = curves.series["act"]["train_loss"]
+    assert steps.tolist() == list(range(PLANNED))  # one value a step: the last logged
+    twice = sorted((m for m in hist if m.step == 6), key=lambda m: m.timestamp)
+    assert values[6] == twice[-1].value

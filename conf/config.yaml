@@ -99,6 +99,11 @@ policy:
     # training only: each sample's images shifted by up to this many pixels (replicate padding;
     # a camera's current and previous frames alike); 0: none (ACT)
     shift_pixels: 0
+    # > 0: the proprio token also reads the grip clock (seconds since the finger force first
+    # reached grip_onset_force N, corract/data/grip.py), capped at this many seconds; 0: none
+    # (ACT)
+    grip_clock_seconds: 0.0
+    grip_onset_force: 3.0
   corract:
     <<: *act_paper
     n_cost_latents: 2

@@ -36,6 +36,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from corract.data.grip import GripClock
 from corract.policies.aggregation import aggregation_weights
 
 
@@ -72,10 +73,15 @@ class PolicySource:
         self.cameras, self.size = tuple(f.cameras), (f.image_height, f.image_width)
         self.prev_cameras = tuple(policy.prev_cameras)
         self.history: deque[dict[str, Any]] = deque(maxlen=self.gap + 1)
+        onset = getattr(policy, "grip_onset", None)  # the grip clock the policy reads, if any
+        self.clock = None if onset is None else GripClock(onset, f.fps)
+        self.grip_seconds = 0.0
 
     def reset(self, obs: dict[str, Any], seed: int) -> None:
         self.policy.reset()
         self.history.clear()
+        if self.clock is not None:
+            self.clock.reset()
         torch.manual_seed(seed)  # DP's sampling noise: the same episode gives the same chunks
         self.check(obs)
 
@@ -95,8 +101,10 @@ class PolicySource:
                 )
 
     def observe(self, obs: dict[str, Any]) -> None:
-        """Called by the loop every step (the source keeps its own frame history)."""
+        """Called by the loop every step (the source keeps its own frame history and clock)."""
         self.history.append(obs)
+        if self.clock is not None:  # the finger force: the last effort dim, as in the cache
+            self.grip_seconds = self.clock.update(np.asarray(obs["effort"])[-1])
 
     @staticmethod
     def _images(obs: dict[str, Any], cams: tuple[str, ...]) -> dict[str, torch.Tensor]:
@@ -117,6 +125,8 @@ class PolicySource:
             batch["effort"] = torch.from_numpy(np.asarray(obs["effort"], np.float32))[None]
         if self.prev_cameras:
             batch["prev_images"] = self._images(prev, self.prev_cameras)
+        if self.clock is not None:
+            batch["grip_seconds"] = torch.tensor([self.grip_seconds], dtype=torch.float32)
         chunk = self.policy.predict_action_chunk(batch)  # (1, k, D)
         return chunk[0].float().cpu().numpy()
 

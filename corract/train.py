@@ -199,8 +199,14 @@ def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters() if p.requires_grad)
 
 
-def make_datamodule(params: Params, pairs_path: Path, prev_cameras: tuple[str, ...] = ()) -> Any:
-    """The frame-pair data module configured from params (data and train sections)."""
+def make_datamodule(
+    params: Params,
+    pairs_path: Path,
+    prev_cameras: tuple[str, ...] = (),
+    grip_onset: float | None = None,
+) -> Any:
+    """The frame-pair data module configured from params (data and train sections); the
+    policy's previous-frame cameras and grip clock onset (`corract.data.grip`) where it has them."""
     from corract.data.dataset import PairsDataModule
 
     d = params.data
@@ -215,6 +221,7 @@ def make_datamodule(params: Params, pairs_path: Path, prev_cameras: tuple[str, .
         in_memory=d.in_memory,
         in_memory_max_gb=d.in_memory_max_gb,
         end_padding=params.train.end_padding,
+        grip_onset=grip_onset,
     )
 
 
@@ -342,7 +349,8 @@ def fit(
     probe = make_datamodule(params, pairs)
     policy = build_policy(params, policy_name, probe.features, probe.stats)
     prev = tuple(getattr(policy, "prev_cameras", ()))
-    dm = probe if prev == () else make_datamodule(params, pairs, prev)
+    onset = getattr(policy, "grip_onset", None)
+    dm = probe if prev == () and onset is None else make_datamodule(params, pairs, prev, onset)
     key = resume_key(params, policy_name, recipe, probe.features, probe.stats, pairs)
     hparams = {"resume_key": key, "profile": params.profile}
     hparams.update(epochs=cfg.epochs, max_steps=cfg.max_steps)

@@ -10,6 +10,8 @@ prev_images   {cam: uint8 (3, H, W)} at t - gap, cameras in prev_cameras
 action        float32 (k, A)      a_t .. a_{t+k-1}; past the episode end the last action repeats
 action_is_pad bool (k,)           True past the episode end (all False with end_padding "hold")
 effort        float32 (E,)        joint and finger efforts at t (when the cache has them)
+grip_seconds  float32 ()          the grip clock at t (`corract.data.grip`), served when a
+                                  policy asks for it (`grip_onset`)
 episode_index, frame_index  int64
 ```
 
@@ -90,6 +92,21 @@ class PairsCache:
             self._frames = {cam: frame_reader(self.path / "images" / cam) for cam in self.cameras}
         return self._frames
 
+    def grip_seconds(self, onset: float) -> np.ndarray:
+        """The grip clock of every frame (N,), from the finger force (the last effort dim)."""
+        from corract.data.grip import grip_seconds
+
+        if "effort" not in self.low:
+            raise KeyError(
+                f"{self.path}: the grip clock needs the finger force, and this cache has no "
+                "`effort` (its store had none)"
+            )
+        key = f"grip_seconds@{onset}"
+        if key not in self.low:
+            fps = float(self.attrs["fps"])
+            self.low[key] = grip_seconds(self.low["effort"][:, -1], self.episode_ends, onset, fps)
+        return self.low[key]
+
     def frames(self, cam: str, index: np.ndarray) -> np.ndarray:
         """Frames `index` (B,) of `cam` -> (B, H, W, 3) uint8."""
         arr = self._arrays()[cam]
@@ -122,6 +139,7 @@ class PairsDataset(Dataset):
         *,
         cache: PairsCache | None = None,
         end_padding: Literal["mask", "hold"] = "mask",
+        grip_onset: float | None = None,
     ) -> None:
         if end_padding not in ("mask", "hold"):
             raise ValueError(f"end_padding: expected 'mask' or 'hold', got {end_padding!r}")
@@ -141,6 +159,8 @@ class PairsDataset(Dataset):
                 f"prev_cameras {unknown} not in the cache's cameras {list(self.cache.cameras)}"
             )
         self.prev_cameras = tuple(prev_cameras)
+        # the grip clock of every frame, when a policy reads it (None: not served)
+        self.grip = None if grip_onset is None else self.cache.grip_seconds(grip_onset)
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -168,6 +188,8 @@ class PairsDataset(Dataset):
         }
         if "effort" in low:
             batch["effort"] = torch.from_numpy(low["effort"][t])  # (B, E)
+        if self.grip is not None:
+            batch["grip_seconds"] = torch.from_numpy(self.grip[t])  # (B,)
         return batch
 
     def __getitems__(self, positions: Sequence[int]) -> list[dict[str, Any]]:
@@ -218,9 +240,10 @@ class PairsDataModule(L.LightningDataModule):
         in_memory_max_gb: float = 4.0,
         shuffle_seed: int | None = None,
         end_padding: Literal["mask", "hold"] = "mask",
+        grip_onset: float | None = None,
     ) -> None:
         super().__init__()
-        self.end_padding = end_padding
+        self.end_padding, self.grip_onset = end_padding, grip_onset
         if in_memory not in ("auto", "always", "never"):
             raise ValueError(f"in_memory: expected 'auto', 'always' or 'never', got {in_memory!r}")
         self.pairs_path = Path(pairs_path)
@@ -260,6 +283,7 @@ class PairsDataModule(L.LightningDataModule):
             self.prev_cameras,
             cache=self.cache,
             end_padding=self.end_padding,
+            grip_onset=self.grip_onset,
         )
         self.train_set, self.val_set = make(train_eps), make(val_eps)
 

@@ -20,6 +20,11 @@ State effort (`config.state_effort`, ACT and corract): the listed dims of `effor
 joint torques and the finger force a PIPER reports, normalised by the pair cache's `effort_*`
 statistics, follow qpos (and the step) in the state. The finger force says whether the gripper
 holds the fin, which its opening alone barely shows (20.1 mm on the fin, 27 mm just before).
+
+Grip clock (`config.grip_clock_seconds` > 0, ACT and corract): `grip_seconds` (B,), the seconds
+since the finger force first reached `config.grip_onset_force` (`corract.data.grip`; the pair
+cache serves it, the closed loop counts it), capped at `grip_clock_seconds` and scaled to [0, 1],
+comes last in the state.
 """
 
 from __future__ import annotations
@@ -193,6 +198,9 @@ class Policy(nn.Module):
                 )
             self.register_buffer("effort_mean", _stat(stats, "effort_mean", n, 0.0))  # (E,)
             self.register_buffer("effort_std", _stat(stats, "effort_std", n, 1.0))
+        self.grip_clock = float(getattr(config, "grip_clock_seconds", 0.0) or 0.0)
+        # the onset the pair cache and the closed loop count the clock from; None: no clock
+        self.grip_onset = float(config.grip_onset_force) if self.grip_clock > 0 else None
         self.register_buffer(
             "img_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False
         )
@@ -224,8 +232,10 @@ class Policy(nn.Module):
 
     @property
     def state_input_dim(self) -> int:
-        """Width of `state_input`: D (2 D with `state_velocity`) plus len(state_effort)."""
-        return self.features.state_dim * (2 if self.state_velocity else 1) + len(self.state_effort)
+        """Width of `state_input`: D (2 D with `state_velocity`) plus len(state_effort), plus 1
+        with the grip clock."""
+        d = self.features.state_dim * (2 if self.state_velocity else 1) + len(self.state_effort)
+        return d + (1 if self.grip_clock > 0 else 0)
 
     def state_input(self, obs: dict[str, Any]) -> Tensor:
         """The normalised state (B, state_input_dim): qpos, then the step since t - gap, then the
@@ -241,6 +251,11 @@ class Policy(nn.Module):
             dims = list(self.state_effort)
             e = (obs["effort"] - self.effort_mean) / self.effort_std  # (B, E)
             parts.append(e[:, dims])  # (B, len(state_effort))
+        if self.grip_clock > 0:
+            if "grip_seconds" not in obs:
+                raise KeyError(f"grip_seconds: policy {self.name} with grip_clock_seconds needs it")
+            clock = obs["grip_seconds"].to(parts[0].dtype).clamp(0.0, self.grip_clock)  # (B,)
+            parts.append(clock[:, None] / self.grip_clock)  # (B, 1) in [0, 1]
         return torch.cat(parts, dim=-1) if len(parts) > 1 else parts[0]
 
     def mixed(self, absolute: str, delta: str) -> Tensor:

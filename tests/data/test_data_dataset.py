@@ -149,3 +149,28 @@ def test_shuffle_seed_changes_the_order_not_the_split(pairs: Path) -> None:
     assert torch.equal(base[2], same[2])  # null shuffle seed: the data seed
     assert not torch.equal(base[2], other[2])
     assert sorted(base[2].tolist()) == sorted(other[2].tolist())  # same samples, reordered
+
+
+def test_the_grip_clock_is_served_from_each_episodes_finger_force(
+    pairs: Path, episodes: list[Path]
+) -> None:
+    from corract.data.grip import GripClock
+
+    sources = [read_episode(p) for p in episodes]
+    force = np.concatenate([ep.effort[:, -1] for ep in sources])
+    onset = 0.5 * float(np.abs(force).max())  # some episodes cross it part way
+    assert onset > 0
+    ds = PairsDataset(pairs, grip_onset=onset)
+    assert "grip_seconds" not in PairsDataset(pairs)[0]  # only when a policy asks for it
+    fps = float(ds.cache.attrs["fps"])
+    started = 0
+    for e, ep in enumerate(sources):
+        clock = GripClock(onset, fps)
+        want = [clock.update(x) for x in ep.effort[:, -1]]
+        items = [ds[i] for i in range(len(ds)) if int(ds[i]["episode_index"]) == e]
+        got = [
+            float(it["grip_seconds"]) for it in sorted(items, key=lambda x: int(x["frame_index"]))
+        ]
+        np.testing.assert_allclose(got, want, atol=1e-6)
+        started += any(w > 0 for w in want)
+    assert started  # the clock ran somewhere, so the comparison can fail

@@ -59,6 +59,12 @@ class ACTConfig:
     # a camera's current and previous frames shift alike, so the shift adds no motion. 0 (ACT):
     # none. Inference never shifts.
     shift_pixels: int = 0
+    # > 0: the proprio token also reads the grip clock, seconds since the finger force (the last
+    # effort dim) first reached `grip_onset_force` N in the episode (`corract.data.grip`), capped
+    # at this many seconds and scaled to [0, 1]: how far past the grasp the arm is, which
+    # nothing else it reads says. 0 (ACT): none.
+    grip_clock_seconds: float = 0.0
+    grip_onset_force: float = 3.0
 
     def __post_init__(self) -> None:
         if self.d_model < 1 or self.dim_feedforward < 1:
@@ -79,5 +85,9 @@ class ACTConfig:
             raise ValueError("dropout must be in [0, 1)")
         if self.shift_pixels < 0:
             raise ValueError("shift_pixels must be >= 0 (0: no shift)")
+        if self.grip_clock_seconds < 0:
+            raise ValueError("grip_clock_seconds must be >= 0 (0: no grip clock)")
+        if self.grip_onset_force <= 0:
+            raise ValueError("grip_onset_force must be positive (N)")
         if self.backbone_layers not in (3, 4):
             raise ValueError("backbone_layers must be 3 (truncated after layer3) or 4 (full)")

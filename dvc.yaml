@@ -144,6 +144,7 @@ stages:
       - corract/data/zarr_io.py
       - corract/data/dataset.py
       - corract/data/frames.py
+      - corract/data/grip.py
       - corract/nn
       - corract/policies
       - sim
@@ -266,6 +267,7 @@ stages:
       - corract/data/__init__.py
       - corract/data/atomic.py
       - corract/data/episode.py
+      - corract/data/grip.py
       - corract/data/ingest.py
       - corract/data/lerobot.py
       - corract/data/video_read.py

@@ -81,6 +81,8 @@ policy:
     state_velocity: false
     state_effort: []
     shift_pixels: 0
+    grip_clock_seconds: 0.0
+    grip_onset_force: 3.0
   corract:
     d_model: 128
     dim_feedforward: 512
@@ -101,6 +103,8 @@ policy:
     state_velocity: false
     state_effort: []
     shift_pixels: 0
+    grip_clock_seconds: 0.0
+    grip_onset_force: 3.0
     n_cost_latents: 2
     n_cost_blocks: 3
     cost_scale: true

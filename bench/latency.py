@@ -60,6 +60,8 @@ def frame_stream(features, n_frames: int, seed: int):
             "prev_qpos": prev["qpos"],
             "images": cur["images"],
             "prev_images": {c: prev["images"][c] for c in prev_cameras},
+            "effort": cur["effort"],
+            "grip_seconds": cur["grip_seconds"],
         }
 
     return obs

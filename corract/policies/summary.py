@@ -49,6 +49,10 @@ def dummy_observation(
         "prev_qpos": torch.randn(batch, f.state_dim, generator=g),
         "images": {c: img() for c in f.cameras},
         "prev_images": {c: img() for c in prev_cameras},
+        # read only by policies that ask (state_effort, grip_clock_seconds); one effort per
+        # joint, as the bench reports them
+        "effort": torch.randn(batch, f.state_dim, generator=g),
+        "grip_seconds": torch.rand(batch, generator=g),
     }
 
 

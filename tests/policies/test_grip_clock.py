@@ -87,3 +87,12 @@ def test_closed_loop_counts_the_clock_as_the_cache_does(
     want = grip_seconds(np.array(force), np.array([len(force)]), 3.0, f.fps)
     np.testing.assert_allclose(got, want, atol=1e-6)
     assert got[2] == 0.0 and got[-1] == pytest.approx(4 / f.fps)
+
+
+def test_the_latency_benchs_observation_serves_the_clock_and_efforts(smoke_features) -> None:
+    from corract.policies.summary import summarize
+
+    p = compose_params("smoke")
+    cfg = dataclasses.replace(p.policy_config("act"), grip_clock_seconds=1.0, state_effort=(6,))
+    policy = make_policy("act", cfg, smoke_features, None, p.inference).eval()
+    assert summarize(policy)["action_chunk"][-1] == smoke_features.action_dim

@@ -83,6 +83,7 @@ policy:
     shift_pixels: 0
     grip_clock_seconds: 0.0
     grip_onset_force: 3.0
+    motion_weight: 0.0
   corract:
     d_model: 128
     dim_feedforward: 512
@@ -105,6 +106,7 @@ policy:
     shift_pixels: 0
     grip_clock_seconds: 0.0
     grip_onset_force: 3.0
+    motion_weight: 0.0
     n_cost_latents: 2
     n_cost_blocks: 3
     cost_scale: true

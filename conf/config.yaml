@@ -104,6 +104,8 @@ policy:
     # (ACT)
     grip_clock_seconds: 0.0
     grip_onset_force: 3.0
+    # > 0: the loss also fits the chunk's step-to-step differences (L1, this weight); 0 (ACT)
+    motion_weight: 0.0
   corract:
     <<: *act_paper
     n_cost_latents: 2

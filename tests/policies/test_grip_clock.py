@@ -96,3 +96,37 @@ def test_the_latency_benchs_observation_serves_the_clock_and_efforts(smoke_featu
     cfg = dataclasses.replace(p.policy_config("act"), grip_clock_seconds=1.0, state_effort=(6,))
     policy = make_policy("act", cfg, smoke_features, None, p.inference).eval()
     assert summarize(policy)["action_chunk"][-1] == smoke_features.action_dim
+
+
+def test_the_motion_loss_fits_the_chunks_step_differences() -> None:
+    """`motion_l1`: zero for a chunk that moves as the demonstration does, wherever it sits; the
+    L1 of the difference of steps otherwise, over pairs of valid steps only."""
+    from corract.policies.act.model import motion_l1
+
+    target = torch.cumsum(torch.full((1, 4, 2), 0.1), dim=1)  # (B, k, D): moves 0.1 a step
+    valid = torch.ones(1, 4, 1)
+    assert float(motion_l1(target + 5.0, target, valid)) < 1e-6  # an offset only
+    still = torch.zeros(1, 4, 2)
+    assert float(motion_l1(still, target, valid)) == pytest.approx(0.1)  # each step 0.1 short
+    wild = still.clone()
+    wild[0, 3] = 100.0  # the last step is padding: the pair (2, 3) does not count
+    valid[0, 3] = 0.0
+    assert float(motion_l1(wild, target, valid)) == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="motion_weight must be >= 0"):
+        dataclasses.replace(compose_params("smoke").policy_config("act"), motion_weight=-1.0)
+
+
+def test_the_motion_loss_is_part_of_the_training_loss(smoke_features, make_batch) -> None:
+    p = compose_params("smoke")
+    f = smoke_features
+    losses = {}
+    for w in (0.0, 2.0):
+        cfg = dataclasses.replace(p.policy_config("act"), motion_weight=w)
+        torch.manual_seed(0)
+        policy = make_policy("act", cfg, f, None, p.inference).eval()
+        torch.manual_seed(1)
+        losses[w] = policy.compute_loss(make_batch(f, 2, 3, policy.prev_cameras))
+    assert "motion" not in losses[0.0]
+    torch.testing.assert_close(
+        losses[2.0]["loss"], losses[0.0]["loss"] + 2.0 * losses[2.0]["motion"]
+    )

@@ -65,6 +65,10 @@ class ACTConfig:
     # nothing else it reads says. 0 (ACT): none.
     grip_clock_seconds: float = 0.0
     grip_onset_force: float = 3.0
+    # > 0: the loss adds this weight x the L1 of the chunk's step-to-step differences against the
+    # demonstration's (`motion_l1`), so the motion inside a chunk is fitted, not only the poses.
+    # 0 (ACT): none.
+    motion_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.d_model < 1 or self.dim_feedforward < 1:
@@ -89,5 +93,7 @@ class ACTConfig:
             raise ValueError("grip_clock_seconds must be >= 0 (0: no grip clock)")
         if self.grip_onset_force <= 0:
             raise ValueError("grip_onset_force must be positive (N)")
+        if self.motion_weight < 0:
+            raise ValueError("motion_weight must be >= 0 (0: no motion loss)")
         if self.backbone_layers not in (3, 4):
             raise ValueError("backbone_layers must be 3 (truncated after layer3) or 4 (full)")

@@ -177,10 +177,30 @@ class ACTPolicy(Policy):
         l1 = ((pred - action_n).abs() * valid).sum() / (valid.sum() * pred.shape[-1]).clamp(min=1)
         kl = (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp())).sum(-1).mean()
         loss = l1 + self.config.kl_weight * kl
-        return {"loss": loss, "l1": l1.detach(), "kl": kl.detach()}
+        out = {"l1": l1.detach(), "kl": kl.detach()}
+        if self.config.motion_weight > 0:
+            motion = motion_l1(pred, action_n, valid)
+            loss = loss + self.config.motion_weight * motion
+            out["motion"] = motion.detach()
+        return {"loss": loss, **out}
 
     @torch.no_grad()
     def predict_action_chunk(self, obs: dict[str, Any]) -> Tensor:
         b = obs["qpos"].shape[0]
         z = torch.zeros(b, self.config.latent_dim, device=obs["qpos"].device)  # z = 0 at inference
         return self.unnorm_action(self.decode(obs, z), obs["qpos"])  # (B, k, D)
+
+
+def motion_l1(pred: Tensor, target: Tensor, valid: Tensor) -> Tensor:
+    """L1 between the step-to-step differences of predicted and demonstrated chunks (B, k, D),
+    over pairs of steps that are both valid (`valid` (B, k, 1)).
+
+    Why: a held target comes to rest only if the chunk stops moving, and a drift of 10 mrad/s is
+    a few hundredths of a normalised unit over a 2-s chunk, lost in the position L1; an L1 on the
+    differences gives each step's motion a gradient of its own (L1's gradient does not shrink
+    with the error).
+    """
+    d_pred = pred[:, 1:] - pred[:, :-1]  # (B, k-1, D)
+    d_true = target[:, 1:] - target[:, :-1]
+    both = valid[:, 1:] * valid[:, :-1]  # (B, k-1, 1)
+    return ((d_pred - d_true).abs() * both).sum() / (both.sum() * pred.shape[-1]).clamp(min=1)

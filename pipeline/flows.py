@@ -3,12 +3,13 @@
 
 Sweep (`corract sweep GRID`): the grid file is validated first (`corract.sweep.load_grid`: a bad
 grid is an error before any server starts or anything runs). Each point is then one Prefect task
-running `dvc exp run --temp -n <name>-<key> -S profile=P -S key=value ... [targets]` in the
-project, with the sweep's id and the point in the environment (CORRACT_SWEEP_ID,
-CORRACT_SWEEP_POINT: the stages' MLflow runs tag themselves with `pipeline.tracking.sweep_tags`)
-and MLFLOW_TRACKING_URI set to the project's store (a `--temp` copy would otherwise track into
-itself). A point whose experiment already exists on the current baseline commit is skipped; a
-point whose experiment is gone is rerun, its unchanged stages restored from DVC's run cache.
+running `dvc exp run --temp --allow-missing -n <name>-<key> -S profile=P -S key=value ...
+[targets]` (`point_command`) in the project, with the sweep's id and the point in the environment
+(CORRACT_SWEEP_ID, CORRACT_SWEEP_POINT: the stages' MLflow runs tag themselves with
+`pipeline.tracking.sweep_tags`) and MLFLOW_TRACKING_URI set to the project's store (a `--temp`
+copy would otherwise track into itself). A point whose experiment already exists on the current
+baseline commit is skipped; a point whose experiment is gone is rerun, its unchanged stages
+restored from DVC's run cache.
 When the points are done the flow reads every point's metrics (`dvc exp show --json`), logs one
 MLflow run per point (`sweep-<exp>`: tags corract.sweep_id / corract.sweep_point / kind
 sweep-point, the overrides as params, the metrics as `<file>/<name>`; not twice for one sweep and
@@ -155,6 +156,19 @@ def point_env(
     return env
 
 
+def point_command(
+    point: Point, profile: str, targets: Sequence[str], dvc: Sequence[str] | None = None
+) -> list[str]:
+    """The `dvc exp run` command line of one point.
+
+    --allow-missing: a stage whose only change is a missing output that is not cached (train's
+    persisted last.ckpt, which a --temp copy never has) is skipped, not rerun, so a point whose
+    params equal the workspace's (sweeps/seeds.yaml's train.seed null) is restored, not retrained.
+    """
+    cmd = [*(dvc or dvc_command()), "exp", "run", "--temp", "--allow-missing"]
+    return [*cmd, "-n", point.exp_name, *point.set_args(profile), *targets]
+
+
 def run_point(
     point: Point,
     sweep_id: str,
@@ -168,9 +182,9 @@ def run_point(
 ) -> dict[str, Any]:
     """Run one point as a DVC experiment unless it exists; returns its outcome.
 
-    `dvc exp run --temp -n <exp> -S profile=<profile> -S k=v ... [targets]` in `project`, in
-    `point_env`'s environment; the output goes to `<log_dir>/<exp>.log`. Raises RuntimeError
-    (with the last lines of the output) if the experiment fails.
+    `point_command` in `project`, in `point_env`'s environment; the output goes to
+    `<log_dir>/<exp>.log`. Raises RuntimeError (with the last lines of the output) if the
+    experiment fails.
     """
     start = time.monotonic()
     base = baseline(project)
@@ -183,8 +197,7 @@ def run_point(
     }
     if rev is not None:
         return {**outcome, "status": "skipped", "rev": rev, "seconds": 0.0}
-    cmd = [*(dvc or dvc_command()), "exp", "run", "--temp", "-n", point.exp_name]
-    cmd += [*point.set_args(profile), *targets]
+    cmd = point_command(point, profile, targets, dvc)
     env = point_env(point, sweep_id, tracking, threads)
     log = Path(log_dir or Path(project) / MANIFEST_DIR / sweep_id) / f"{point.exp_name}.log"
     log.parent.mkdir(parents=True, exist_ok=True)

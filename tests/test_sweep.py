@@ -38,7 +38,7 @@ def test_builtin_grids_validate_against_the_repository_params() -> None:
     assert seeds.targets == ("evaluate",)  # policies: only the evaluations and what they need
     assert seeds.points[0].overrides == {
         "eval.policies": ["act", "corract", "dp"],
-        "train.seed": 0,
+        "train.seed": None,
     }
     gap = load_grid(REPO / "sweeps" / "gap.yaml", REPO, check_points=False)
     assert [p.overrides["data.pair_gap"] for p in gap.points] == [1, 3, 5]

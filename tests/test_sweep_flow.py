@@ -34,6 +34,9 @@ score = p["seed"] * 10 + p["data"]["pair_gap"] + p["data"]["chunk_size"] / 100
 metrics = {"policy": "toy", "scenario": "flat", "score": score, "seed": p["seed"],
            "omp_threads": int(os.environ.get("OMP_NUM_THREADS", "0"))}
 json.dump(metrics, open("metrics.json", "w"))
+open("toy.model", "w").write(repr(score))  # as train's policy file: cached, read downstream
+os.makedirs("toy.lightning", exist_ok=True)  # as train's last.ckpt: persisted, not cached
+open("toy.lightning/last.ckpt", "w").write(repr(score))
 import mlflow
 from pipeline.tracking import sweep_tags
 mlflow.set_experiment("corract")
@@ -41,14 +44,19 @@ with mlflow.start_run(run_name="toy"):
     mlflow.set_tags({"kind": "toy", **sweep_tags()})
     mlflow.log_metric("score", score)
 """
+JUDGE = """\
+import json
+json.dump({"judged": float(open("toy.model").read())}, open("judge.json", "w"))
+"""
 
 
 def _run(cmd: list[str], cwd: Path) -> None:
     subprocess.run(cmd, cwd=cwd, check=True, capture_output=True, text=True)
 
 
-def make_project(root: Path) -> Path:
-    """git + dvc init, the repository's params, one stage (toy.py), committed."""
+def make_project(root: Path, stage_params: str = "[seed, data]") -> Path:
+    """git + dvc init, the repository's params, one stage (toy.py) reading `stage_params`,
+    committed."""
     root.mkdir(parents=True)
     _run(["git", "init", "-q"], root)
     _run(["git", "config", "user.email", "test@example.com"], root)
@@ -61,13 +69,22 @@ def make_project(root: Path) -> Path:
         shutil.copytree(REPO / "conf", root / "conf")
         _run([sys.executable, "-m", "dvc", "config", "hydra.enabled", "true"], root)
     (root / "toy.py").write_text(TOY)
+    (root / "judge.py").write_text(JUDGE)
     (root / "dvc.yaml").write_text(
         "stages:\n  toy:\n"
         f"    cmd: {sys.executable} toy.py\n"
-        "    deps: [toy.py]\n    params: [seed, data]\n"
+        f"    deps: [toy.py]\n    params: {stage_params}\n"
+        "    outs: [toy.model, toy.lightning: {persist: true, cache: false}]\n"
         "    metrics: [metrics.json: {cache: false}]\n"
+        # as evaluate: reads the cached output of the stage before
+        "  judge:\n"
+        f"    cmd: {sys.executable} judge.py\n"
+        "    deps: [judge.py, toy.model]\n    params: [inference]\n"
+        "    metrics: [judge.json: {cache: false}]\n"
     )
-    (root / ".gitignore").write_text("/mlflow.db\n/mlartifacts/\n/results/sweeps/\n")
+    (root / ".gitignore").write_text(
+        "/mlflow.db\n/mlartifacts/\n/results/sweeps/\n/toy.lightning\n"
+    )
     _run(["git", "add", "-A"], root)
     _run(["git", "commit", "-qm", "tiny project"], root)
     return root
@@ -201,6 +218,41 @@ def test_rerun_skips_points_already_run(local: tuple[Path, dict]) -> None:
     runs = _mlflow_runs(project, first["sweep_id"])
     assert (runs["tags.kind"] == "toy").sum() == 2  # no stage ran again
     assert (runs["tags.kind"] == "sweep-point").sum() == 2  # no second sweep-point run
+
+
+def test_a_point_at_the_pipelines_own_params_is_restored_not_rerun(tmp_path: Path) -> None:
+    """sweeps/seeds.yaml's first point (train.seed null, the profile's value): after a `dvc repro`
+    of the workspace its stages are unchanged, so the point is the pipeline's own study, restored
+    in seconds; the point that changes train.seed runs its stage."""
+    import json
+
+    import yaml
+
+    from pipeline.flows import run_sweep
+
+    project = make_project(tmp_path / "project", stage_params="[seed, data, train]")
+    _run([sys.executable, "-m", "dvc", "repro", "-q"], project)  # the pipeline's own study
+    _run(["git", "add", "-A"], project)
+    _run(["git", "commit", "-qm", "repro"], project)
+    profile = yaml.safe_load((project / "params.yaml").read_text())["profile"]
+    grid = tmp_path / "seeds.yaml"
+    grid.write_text(f"name: base\nprofile: {profile}\ngrid:\n  train.seed: [null, 1]\n")
+    result = run_sweep(grid, project)
+    assert [p["status"] for p in result["points"]] == ["ran", "ran"]
+    toy = _mlflow_runs(project, result["sweep_id"])
+    toy = toy[toy["tags.kind"] == "toy"]
+    assert list(toy["tags.corract.sweep.train.seed"]) == ["1"]  # only the new seed's stage ran
+    workspace = json.loads((project / "metrics.json").read_text())["score"]
+    assert list(_scores(result).values()) == [workspace, workspace]  # train.seed is not in score
+    # the stage downstream of the restored one found its input
+    judged = [p["metrics"]["judge.json"]["judged"] for p in result["points"]]
+    assert judged == [workspace, workspace]
+    # a point that changes only what the downstream stage reads: that stage runs on the restored
+    # stage's cached output (as an `inference.*` sweep evaluates the pipeline's own policies)
+    grid.write_text(f"name: agg\nprofile: {profile}\ngrid:\n  inference.agg_k: [0.02]\n")
+    agg = run_sweep(grid, project)
+    assert [p["metrics"]["judge.json"]["judged"] for p in agg["points"]] == [workspace]
+    assert not (_mlflow_runs(project, agg["sweep_id"])["tags.kind"] == "toy").any()
 
 
 def test_cli_lists_and_summarises(local: tuple[Path, dict], monkeypatch: pytest.MonkeyPatch):

@@ -75,9 +75,8 @@ def run(
     )
     _describe(s, flows.point_status(".", s), spec)
     if dry_run:
-        first = s.points[0]
-        cmd = ["dvc", "exp", "run", "--temp", "-n", first.exp_name]
-        typer.echo("point 0 runs: " + shlex.join([*cmd, *first.set_args(s.profile), *s.targets]))
+        cmd = flows.point_command(s.points[0], s.profile, s.targets, dvc=["dvc"])
+        typer.echo("point 0 runs: " + shlex.join(cmd))
         return
     try:
         result = flows.run_sweep(s.source, ".", spec)

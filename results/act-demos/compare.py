@@ -1,5 +1,5 @@
-"""act-e6 on 50, 100 and 150 demonstrations: strict success and grasps on the same 50 test seeds,
-and each larger set paired against every 50-demonstration training of the recipe.
+"""act-e6 on 50, 100 and 150 demonstrations and act-gchm on 100: strict success and grasps on the
+same 50 test seeds, and each larger set paired against every 50-demonstration training of act-e6.
 
     PYTHONPATH=. python results/act-demos/compare.py
 
@@ -53,16 +53,17 @@ def main() -> None:
         "act-e6 stop 34 (seed 0 again)": _probe(RESULTS / "miss" / "act-e6.json"),
     }
     new = {
-        f"act-e6-d{n}": _eval(HERE / f"act-e6-d{n}-standard")
-        for n in (100, 150)
-        if (HERE / f"act-e6-d{n}-standard" / "episodes.parquet").is_file()
+        name: _eval(HERE / f"{name}-standard")
+        for name in ("act-e6-d100", "act-e6-d150", "act-gchm-d100")
+        if (HERE / f"{name}-standard" / "episodes.parquet").is_file()
     }
     print("| policy | strict [95% Wilson] | grasped [95% Wilson] | strict, arm frozen after grip |")
     print("|---|---|---|---|")
     pooled = pd.concat(base.values())
     rows = {**base, "act-e6, 50 demos, three trainings": pooled, **new}
+    frozen_files = {"act-e6 stop 34 (seed 0 again)": "freeze-act-e6-stop34.json"}
     for name, d in rows.items():
-        frozen = HERE / f"freeze-{name}.json"
+        frozen = HERE / frozen_files.get(name, f"freeze-{name}.json")
         if frozen.is_file():
             f = json.loads(frozen.read_text())
             frozen_s = f"{sum(r['success'] for r in f)}/{len(f)}"

@@ -84,6 +84,10 @@ policy:
     grip_clock_seconds: 0.0
     grip_onset_force: 3.0
     motion_weight: 0.0
+    hold_dims: []
+    hold_rest_rad: 0.005
+    hold_weight: 1.0
+    hold_threshold: 0.5
   corract:
     d_model: 128
     dim_feedforward: 512
@@ -107,6 +111,10 @@ policy:
     grip_clock_seconds: 0.0
     grip_onset_force: 3.0
     motion_weight: 0.0
+    hold_dims: []
+    hold_rest_rad: 0.005
+    hold_weight: 1.0
+    hold_threshold: 0.5
     n_cost_latents: 2
     n_cost_blocks: 3
     cost_scale: true

@@ -106,6 +106,14 @@ policy:
     grip_onset_force: 3.0
     # > 0: the loss also fits the chunk's step-to-step differences (L1, this weight); 0 (ACT)
     motion_weight: 0.0
+    # non-empty: a learned hold on these action dims (the arm: [0, 1, 2, 3, 4, 5]): a head
+    # predicts where the demonstration is at rest for good (targets within hold_rest_rad to the
+    # episode's end), and from the first query it predicts so, the policy keeps those dims at
+    # that step's targets (corract/policies/act/config.py); []: none (ACT)
+    hold_dims: []
+    hold_rest_rad: 0.005
+    hold_weight: 1.0
+    hold_threshold: 0.5
   corract:
     <<: *act_paper
     n_cost_latents: 2

@@ -204,9 +204,11 @@ def make_datamodule(
     pairs_path: Path,
     prev_cameras: tuple[str, ...] = (),
     grip_onset: float | None = None,
+    hold_label: tuple[tuple[int, ...], float] | None = None,
 ) -> Any:
     """The frame-pair data module configured from params (data and train sections); the
-    policy's previous-frame cameras and grip clock onset (`corract.data.grip`) where it has them."""
+    policy's previous-frame cameras, grip clock onset and hold label (`corract.data.grip`) where
+    it has them."""
     from corract.data.dataset import PairsDataModule
 
     d = params.data
@@ -222,6 +224,7 @@ def make_datamodule(
         in_memory_max_gb=d.in_memory_max_gb,
         end_padding=params.train.end_padding,
         grip_onset=grip_onset,
+        hold_label=hold_label,
     )
 
 
@@ -350,7 +353,9 @@ def fit(
     policy = build_policy(params, policy_name, probe.features, probe.stats)
     prev = tuple(getattr(policy, "prev_cameras", ()))
     onset = getattr(policy, "grip_onset", None)
-    dm = probe if prev == () and onset is None else make_datamodule(params, pairs, prev, onset)
+    hold = getattr(policy, "hold_label", None)
+    plain = prev == () and onset is None and hold is None
+    dm = probe if plain else make_datamodule(params, pairs, prev, onset, hold)
     key = resume_key(params, policy_name, recipe, probe.features, probe.stats, pairs)
     hparams = {"resume_key": key, "profile": params.profile}
     hparams.update(epochs=cfg.epochs, max_steps=cfg.max_steps)

@@ -12,6 +12,9 @@ action_is_pad bool (k,)           True past the episode end (all False with end_
 effort        float32 (E,)        joint and finger efforts at t (when the cache has them)
 grip_seconds  float32 ()          the grip clock at t (`corract.data.grip`), served when a
                                   policy asks for it (`grip_onset`)
+hold          float32 (k,)        1 where the chunk's step is at rest for good on the asked dims
+                                  (`corract.data.grip.at_rest`), served when a policy asks for it
+                                  (`hold_label`: dims, tolerance in rad)
 episode_index, frame_index  int64
 ```
 
@@ -107,6 +110,20 @@ class PairsCache:
             self.low[key] = grip_seconds(self.low["effort"][:, -1], self.episode_ends, onset, fps)
         return self.low[key]
 
+    def at_rest(self, dims: tuple[int, ...], tol: float) -> np.ndarray:
+        """The hold label of every frame (N,) bool (`corract.data.grip.at_rest`)."""
+        from corract.data.grip import at_rest
+
+        width = self.low["action"].shape[1]
+        if not dims or not all(0 <= d < width for d in dims):
+            raise ValueError(
+                f"{self.path}: hold dims {list(dims)} must be action dims in [0, {width})"
+            )
+        key = f"at_rest@{tuple(dims)}@{tol}"
+        if key not in self.low:
+            self.low[key] = at_rest(self.low["action"], self.episode_ends, tuple(dims), tol)
+        return self.low[key]
+
     def frames(self, cam: str, index: np.ndarray) -> np.ndarray:
         """Frames `index` (B,) of `cam` -> (B, H, W, 3) uint8."""
         arr = self._arrays()[cam]
@@ -140,6 +157,7 @@ class PairsDataset(Dataset):
         cache: PairsCache | None = None,
         end_padding: Literal["mask", "hold"] = "mask",
         grip_onset: float | None = None,
+        hold_label: tuple[tuple[int, ...], float] | None = None,
     ) -> None:
         if end_padding not in ("mask", "hold"):
             raise ValueError(f"end_padding: expected 'mask' or 'hold', got {end_padding!r}")
@@ -161,6 +179,8 @@ class PairsDataset(Dataset):
         self.prev_cameras = tuple(prev_cameras)
         # the grip clock of every frame, when a policy reads it (None: not served)
         self.grip = None if grip_onset is None else self.cache.grip_seconds(grip_onset)
+        # the hold label of every frame, when a policy learns one (None: not served)
+        self.rest = None if hold_label is None else self.cache.at_rest(*hold_label)
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -190,6 +210,9 @@ class PairsDataset(Dataset):
             batch["effort"] = torch.from_numpy(low["effort"][t])  # (B, E)
         if self.grip is not None:
             batch["grip_seconds"] = torch.from_numpy(self.grip[t])  # (B,)
+        if self.rest is not None:  # past the episode end the last frame's label (at rest)
+            rest = self.rest[low["chunk_index"][t]]  # (B, k)
+            batch["hold"] = torch.from_numpy(rest.astype(np.float32))
         return batch
 
     def __getitems__(self, positions: Sequence[int]) -> list[dict[str, Any]]:
@@ -241,9 +264,11 @@ class PairsDataModule(L.LightningDataModule):
         shuffle_seed: int | None = None,
         end_padding: Literal["mask", "hold"] = "mask",
         grip_onset: float | None = None,
+        hold_label: tuple[tuple[int, ...], float] | None = None,
     ) -> None:
         super().__init__()
         self.end_padding, self.grip_onset = end_padding, grip_onset
+        self.hold_label = hold_label
         if in_memory not in ("auto", "always", "never"):
             raise ValueError(f"in_memory: expected 'auto', 'always' or 'never', got {in_memory!r}")
         self.pairs_path = Path(pairs_path)
@@ -284,6 +309,7 @@ class PairsDataModule(L.LightningDataModule):
             cache=self.cache,
             end_padding=self.end_padding,
             grip_onset=self.grip_onset,
+            hold_label=self.hold_label,
         )
         self.train_set, self.val_set = make(train_eps), make(val_eps)
 

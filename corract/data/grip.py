@@ -8,6 +8,9 @@ it, as a real controller knows when its own gripper closed. One rule serves trai
 of a pair cache, `grip_seconds`) and the closed loop (`GripClock`, step by step), so the two
 cannot disagree: the clock starts at the first frame of the episode whose |force| reaches
 `onset` N and runs on from there (it does not restart if the force drops again); 0 before.
+
+`at_rest` labels the frames after which the demonstration's arm no longer moves: the targets of a
+learned hold (`policy.act.hold_dims`), which tells the policy when its motion is over.
 """
 
 from __future__ import annotations
@@ -48,5 +51,31 @@ def grip_seconds(
         clock.reset()
         for i in range(start, int(end)):
             out[i] = clock.update(force[i])
+        start = int(end)
+    return out
+
+
+def at_rest(
+    action: np.ndarray, episode_ends: np.ndarray, dims: tuple[int, ...], tol: float
+) -> np.ndarray:
+    """The hold label of every frame (N,) bool: True where the demonstration's targets on `dims`
+    stay within `tol` (rad) of each other from this frame to its episode's end, i.e. the expert
+    has finished moving those joints for good.
+
+    Why the rest of the episode and not a window: "done" means the motion does not resume, and
+    the label is then monotone within an episode (False ... False, True ... True), which is what a
+    latch can follow. The last frame of an episode is always at rest. `action` is (N, A), the
+    episodes stored back to back (`episode_ends`: cumulative frame counts).
+    """
+    if tol < 0:
+        raise ValueError(f"at_rest: tol must be >= 0 rad, got {tol}")
+    out = np.zeros(len(action), bool)
+    start = 0
+    for end in np.asarray(episode_ends, np.int64):
+        # (n, len(dims)), last frame first, so that accumulating runs over suffixes
+        seg = np.asarray(action[start:end][:, list(dims)], np.float64)[::-1]
+        hi = np.maximum.accumulate(seg, axis=0)[::-1]  # max over each suffix
+        lo = np.minimum.accumulate(seg, axis=0)[::-1]
+        out[start:end] = ((hi - lo) <= tol).all(axis=1)
         start = int(end)
     return out

@@ -174,3 +174,28 @@ def test_the_grip_clock_is_served_from_each_episodes_finger_force(
         np.testing.assert_allclose(got, want, atol=1e-6)
         started += any(w > 0 for w in want)
     assert started  # the clock ran somewhere, so the comparison can fail
+
+
+def test_the_hold_label_is_served_per_chunk_step_from_each_episode(
+    pairs: Path, episodes: list[Path]
+) -> None:
+    from corract.data.grip import at_rest
+
+    sources = [read_episode(p) for p in episodes]
+    dims = (0, 1, 2)
+    # a tolerance between the smallest and largest suffix range, so both labels occur
+    tol = float(np.median([np.ptp(ep.action[-3:, list(dims)], axis=0).max() for ep in sources]))
+    ds = PairsDataset(pairs, hold_label=(dims, tol))
+    assert "hold" not in PairsDataset(pairs)[0]  # only when a policy asks for it
+    seen = set()
+    for i in range(len(ds)):
+        item = ds[i]
+        ep = sources[int(item["episode_index"])]
+        t, T = int(item["frame_index"]), len(ep.action)
+        rest = at_rest(ep.action, np.array([T]), dims, tol)
+        want = rest[np.minimum(np.arange(t, t + K), T - 1)]  # past the end: the last frame's
+        np.testing.assert_array_equal(item["hold"].numpy(), want.astype(np.float32))
+        seen.update(want.tolist())
+    assert seen == {False, True}  # both labels occurred, so the comparison can fail
+    with pytest.raises(ValueError, match=r"hold dims \[9\] must be action dims"):
+        PairsDataset(pairs, hold_label=((9,), tol))

@@ -243,3 +243,14 @@ def test_make_datamodule_serves_train_end_padding(smoke_params, pairs_path):
         dm.setup()
         pads = torch.cat([b["action_is_pad"] for b in dm.train_dataloader()])
         assert bool(pads.any()) is any_pad, params.train.end_padding
+
+
+def test_a_policy_with_a_hold_head_trains_on_the_caches_labels(tmp_path, smoke_params, pairs_path):
+    """`fit` serves the hold label the policy asks for, and the hold loss is logged."""
+    import dataclasses
+
+    act = dataclasses.replace(smoke_params.policy_config("act"), hold_dims=(0, 1, 2, 3, 4, 5))
+    params = dataclasses.replace(smoke_params, policy={**smoke_params.policy, "act": act})
+    out = tmp_path / "act.ckpt"
+    m = fit(params, "act", pairs_path, out, max_steps=STEPS, progress=False).metrics
+    assert np.isfinite(m["train_hold"]) and 0.0 <= m["val_hold_acc"] <= 1.0

@@ -69,6 +69,19 @@ class ACTConfig:
     # demonstration's (`motion_l1`), so the motion inside a chunk is fitted, not only the poses.
     # 0 (ACT): none.
     motion_weight: float = 0.0
+    # Non-empty: a learned hold. A second head reads the decoder's outputs and predicts, for each
+    # chunk step, whether the demonstration's targets on these action dims are at rest for good
+    # from that step on (within `hold_rest_rad`; `corract.data.grip.at_rest`), trained with a
+    # binary cross-entropy of weight `hold_weight`. At inference, from the first query whose
+    # current step it predicts at rest (probability > `hold_threshold`), the policy keeps these
+    # dims of every chunk at that step's targets until `reset`: a demonstration that ends at
+    # rest is imitated as ending at rest, not as a pose regressed anew at every query, whose
+    # bias of a few mrad/s keeps a held target moving (results/hold-recipe/). The other dims
+    # (the gripper) stay the network's. () (ACT): no hold head.
+    hold_dims: tuple[int, ...] = ()
+    hold_rest_rad: float = 0.005
+    hold_weight: float = 1.0
+    hold_threshold: float = 0.5
 
     def __post_init__(self) -> None:
         if self.d_model < 1 or self.dim_feedforward < 1:
@@ -95,5 +108,11 @@ class ACTConfig:
             raise ValueError("grip_onset_force must be positive (N)")
         if self.motion_weight < 0:
             raise ValueError("motion_weight must be >= 0 (0: no motion loss)")
+        if len(set(self.hold_dims)) != len(self.hold_dims) or any(d < 0 for d in self.hold_dims):
+            raise ValueError(f"hold_dims must be distinct action dims >= 0, got {self.hold_dims}")
+        if self.hold_rest_rad < 0 or self.hold_weight < 0:
+            raise ValueError("hold_rest_rad and hold_weight must be >= 0")
+        if not 0.0 < self.hold_threshold < 1.0:
+            raise ValueError("hold_threshold must be a probability in (0, 1)")
         if self.backbone_layers not in (3, 4):
             raise ValueError("backbone_layers must be 3 (truncated after layer3) or 4 (full)")

@@ -6,6 +6,8 @@ Follows the ACT paper / tonyzhaozh/act detr_vae.py with two deliberate differenc
   does so too), and a learned camera embedding is added to the 2D sine positions so the encoder
   can tell the cameras apart.
 Loss: L1 over the non-padded chunk entries + kl_weight * KL(q(z|a, qpos) || N(0, I)).
+With `hold_dims` (off in ACT) a second head predicts where the chunk is at rest for good, and the
+policy latches those dims once it predicts the current step so (see `ACTConfig.hold_dims`).
 """
 
 from __future__ import annotations
@@ -61,6 +63,15 @@ class ACTPolicy(Policy):
         else:
             self.register_buffer("query_embed", sine_1d(k, d), persistent=False)  # (k, d)
         self.head = nn.Linear(d, f.action_dim)
+        self.hold_dims = tuple(int(i) for i in c.hold_dims)
+        if any(i >= f.action_dim for i in self.hold_dims):
+            raise ValueError(
+                f"hold_dims: expected action dims in [0, {f.action_dim}), got {list(c.hold_dims)}"
+            )
+        # what the data module serves as the hold head's targets (None: no hold head)
+        self.hold_label = (self.hold_dims, float(c.hold_rest_rad)) if self.hold_dims else None
+        self.hold_head = nn.Linear(d, 1) if self.hold_dims else None
+        self._held: Tensor | None = None  # (B, len(hold_dims)) latched targets, NaN: not yet
         # CVAE encoder over [CLS, proprio, a_t .. a_{t+k-1}]
         self.vae_cls = nn.Parameter(torch.randn(1, d) * 0.02)
         self.vae_state_proj = nn.Linear(f.state_dim, d)
@@ -123,6 +134,10 @@ class ACTPolicy(Policy):
 
     def decode(self, obs: dict[str, Any], z: Tensor) -> Tensor:
         """Observation + z (B, latent) -> normalised action chunk (B, k, D)."""
+        return self.head(self.decode_hidden(obs, z))  # (B, k, D)
+
+    def decode_hidden(self, obs: dict[str, Any], z: Tensor) -> Tensor:
+        """Observation + z (B, latent) -> the decoder's outputs (B, k, d), one per chunk step."""
         cur, prev = self.backbone_features(obs)
         b = z.shape[0]
         tokens = [
@@ -141,8 +156,7 @@ class ACTPolicy(Policy):
         src_pos = torch.cat(pos, dim=1)
         memory = self.encoder(src, src_pos)
         query_pos = self.query_embed.unsqueeze(0).expand(b, -1, -1)  # (B, k, d)
-        hs = self.decoder(torch.zeros_like(query_pos), memory, src_pos, query_pos)  # (B, k, d)
-        return self.head(hs)  # (B, k, D)
+        return self.decoder(torch.zeros_like(query_pos), memory, src_pos, query_pos)  # (B, k, d)
 
     # ----- interface -------------------------------------------------------------------------
     def shifted(self, batch: dict[str, Any]) -> dict[str, Any]:
@@ -172,7 +186,8 @@ class ACTPolicy(Policy):
         action_n = self.norm_action(action, batch["qpos"])
         mu, logvar = self.encode_latent(self.norm_qpos(batch["qpos"]), action_n, is_pad)
         z = mu + torch.randn_like(mu) * (0.5 * logvar).exp()  # reparameterisation
-        pred = self.decode(batch, z)  # (B, k, D)
+        hs = self.decode_hidden(batch, z)  # (B, k, d)
+        pred = self.head(hs)  # (B, k, D)
         valid = (~is_pad).unsqueeze(-1).to(pred.dtype)  # (B, k, 1)
         l1 = ((pred - action_n).abs() * valid).sum() / (valid.sum() * pred.shape[-1]).clamp(min=1)
         kl = (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp())).sum(-1).mean()
@@ -182,13 +197,54 @@ class ACTPolicy(Policy):
             motion = motion_l1(pred, action_n, valid)
             loss = loss + self.config.motion_weight * motion
             out["motion"] = motion.detach()
+        if self.hold_head is not None:
+            if "hold" not in batch:
+                raise KeyError("hold: a policy with hold_dims needs the hold label of its chunks")
+            logit = self.hold_head(hs)[..., 0]  # (B, k)
+            target = batch["hold"][:, : self.features.chunk_size].to(logit.dtype)
+            bce = nn.functional.binary_cross_entropy_with_logits(logit, target, reduction="none")
+            hold = (bce * valid[..., 0]).sum() / valid.sum().clamp(min=1)
+            loss = loss + self.config.hold_weight * hold
+            out["hold"] = hold.detach()
+            agree = ((logit > 0) == (target > 0.5)).to(valid.dtype) * valid[..., 0]
+            out["hold_acc"] = (agree.sum() / valid.sum().clamp(min=1)).detach()
         return {"loss": loss, **out}
 
     @torch.no_grad()
     def predict_action_chunk(self, obs: dict[str, Any]) -> Tensor:
         b = obs["qpos"].shape[0]
         z = torch.zeros(b, self.config.latent_dim, device=obs["qpos"].device)  # z = 0 at inference
-        return self.unnorm_action(self.decode(obs, z), obs["qpos"])  # (B, k, D)
+        hs = self.decode_hidden(obs, z)  # (B, k, d)
+        chunk = self.unnorm_action(self.head(hs), obs["qpos"])  # (B, k, D)
+        if self.hold_head is None:
+            return chunk
+        return self.latched(chunk, torch.sigmoid(self.hold_head(hs[:, 0])[:, 0]))  # p: (B,)
+
+    def latched(self, chunk: Tensor, p_rest: Tensor) -> Tensor:
+        """The chunk (B, k, D) with the hold dims kept at the targets of the first query whose
+        current step was predicted at rest (`p_rest` (B,) > hold_threshold), per sample."""
+        dims = list(self.hold_dims)
+        b = chunk.shape[0]
+        if self._held is None:
+            self._held = torch.full((b, len(dims)), float("nan"), dtype=chunk.dtype)
+        if self._held.shape[0] != b:
+            raise RuntimeError(
+                f"policy {self.name}: a hold latched over a batch of {self._held.shape[0]} got "
+                f"a batch of {b}; call reset() at the start of every episode"
+            )
+        fresh = torch.isnan(self._held[:, 0]) & (p_rest.cpu() > self.config.hold_threshold)
+        self._held[fresh] = chunk[fresh.to(chunk.device), 0][:, dims].cpu()  # this step's targets
+        held = ~torch.isnan(self._held[:, 0])  # (B,)
+        out = chunk.clone()
+        if bool(held.any()):
+            rows = held.to(chunk.device)
+            for j, d in enumerate(dims):  # (n_held, 1) over the chunk's k steps
+                out[rows, :, d] = self._held[held, j].to(chunk)[:, None]
+        return out
+
+    def reset(self) -> None:
+        super().reset()
+        self._held = None  # no hold latched: a new episode
 
 
 def motion_l1(pred: Tensor, target: Tensor, valid: Tensor) -> Tensor:

@@ -18,7 +18,7 @@ from results.shift.compare import sign_test
 
 HERE = Path(__file__).resolve().parent
 DEMOS = HERE.parent / "act-demos"
-NEW = ("act-gchm-d150", "corract-gchm-d150", "act-gchm-halt-d100")
+NEW = ("act-gchm-d150", "corract-gchm-d150", "act-gchm-halt-d100", "act-gchm-halt-d100-s1")
 
 
 def _eval(d: Path) -> pd.DataFrame:
@@ -39,12 +39,12 @@ def _frac(s: pd.Series) -> str:
     return f"{k}/{n} [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
-def main() -> None:
-    base = {n: _eval(DEMOS / f"{n}-standard") for n in ("act-e6-d150", "act-gchm-d100")}
-    new = {n: _eval(HERE / f"{n}-standard") for n in NEW if (HERE / f"{n}-standard").is_dir()}
+def report(base: dict[str, pd.DataFrame], new: dict[str, pd.DataFrame]) -> None:
+    """Print the table of every row, then each new row's sign tests against every other."""
+    rows = {**base, **new}
     print("| policy | strict [95% Wilson] | grasped | stopped | MASD J2 mean (rad/s^2) |")
     print("|---|---|---|---|---|")
-    for name, d in {**base, **new}.items():
+    for name, d in rows.items():
         print(
             f"| {name} | {_frac(d['success'])} | {int(d['grasped'].sum())} | "
             f"{int(d['stopped'].sum())} | {d['masd_j2'].mean():.3f} |"
@@ -52,7 +52,6 @@ def main() -> None:
     print()
     print("| policy | against | both | against only | policy only | sign test p |")
     print("|---|---|---|---|---|---|")
-    rows = {**base, **new}
     for name, d in new.items():
         for bname, b in rows.items():
             if bname == name:
@@ -65,6 +64,12 @@ def main() -> None:
                 f"| {name} | {bname} | {int((x & y).sum())} | {only_b} | {only_d} | "
                 f"{sign_test(only_b, only_d):.3g} |"
             )
+
+
+def main() -> None:
+    base = {n: _eval(DEMOS / f"{n}-standard") for n in ("act-e6-d150", "act-gchm-d100")}
+    new = {n: _eval(HERE / f"{n}-standard") for n in NEW if (HERE / f"{n}-standard").is_dir()}
+    report(base, new)
 
 
 if __name__ == "__main__":

@@ -130,3 +130,32 @@ def test_the_policy_file_keeps_the_hold(tmp_path, smoke_features) -> None:
     for a, b in zip(policy.hold_head.parameters(), loaded.hold_head.parameters(), strict=True):
         torch.testing.assert_close(a, b)
     assert _policy("act", smoke_features, dims=()).hold_label is None
+
+
+def test_each_closed_loop_episode_starts_unlatched(smoke_features) -> None:
+    """The closed loop's `PolicySource.reset` (every episode) releases a latched hold."""
+    from corract.rollout import PolicySource
+
+    f = smoke_features
+    torch.manual_seed(0)
+    policy = _policy("act", f)
+    black = np.zeros((f.image_height, f.image_width, 3), np.uint8)
+    obs = {
+        "qpos": np.linspace(-0.5, 0.5, f.state_dim).astype(np.float32),
+        "effort": np.zeros(f.state_dim, np.float32),
+        "images": dict.fromkeys(f.cameras, black),
+    }
+    src = PolicySource(policy, gap=1)
+    with torch.no_grad():
+        policy.hold_head.weight.zero_()
+        policy.hold_head.bias.fill_(5.0)
+    src.reset(obs, 0)
+    src.observe(obs)
+    held = src.predict(obs)  # (k, D): latched at once
+    assert np.ptp(held[:, :6], axis=0).max() == 0.0
+    with torch.no_grad():
+        policy.hold_head.bias.fill_(-5.0)
+    src.reset(obs, 1)  # the next episode
+    src.observe(obs)
+    free = src.predict(obs)
+    assert np.ptp(free[:, :6], axis=0).max() > 0.0  # the network's own, moving chunk

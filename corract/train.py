@@ -124,7 +124,10 @@ class PolicyModule(L.LightningModule):
         )
         sums = self.epoch_sums[stage]
         for k, v in values.items():
-            sums[k] = sums.get(k, 0.0) + v * batch_size  # stays on the device: no sync per step
+            # in float32 on the device (no sync per step): a bf16 entry summed in bf16 stops
+            # growing once the sum's spacing exceeds what a step adds (an epoch's mean of a
+            # bf16 accuracy of 1.0 read 0.59 after 430 steps)
+            sums[k] = sums.get(k, 0.0) + v.float() * batch_size
         self.epoch_counts[stage] += batch_size
         return out["loss"]
 

@@ -273,3 +273,18 @@ def test_each_policy_optimizer_follows_its_recipe(name: str, profile: str, monke
         assert recipe.scheduler == "constant" and factor == 1.0
     else:  # the cpu profile's departures (conf/profile/cpu.yaml): 1e-4, clip 10
         assert (recipe.lr, recipe.backbone_lr, recipe.grad_clip) == (1e-4, 1e-4, 10.0)
+
+
+def test_epoch_means_of_bf16_entries_do_not_stall() -> None:
+    """A loss entry in bf16 (bf16-mixed) is summed in float32: 1,000 steps of an accuracy of 1.0
+    at batch 32 mean 1.0 (summed in bf16 the sum stops growing and the mean reads far below 1)."""
+
+    class _Bf16(_DoublePolicy):
+        def compute_loss(self, batch: dict) -> dict:
+            return {"loss": torch.zeros(()), "acc": torch.ones((), dtype=torch.bfloat16)}
+
+    module = PolicyModule(_Bf16(), TrainConfig(epochs=1), FAST)
+    batch = {"qpos": torch.zeros(32, D)}
+    for _ in range(1000):
+        module._step(batch, "train")
+    assert module.epoch_means("train")["acc"] == pytest.approx(1.0)

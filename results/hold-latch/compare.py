@@ -3,8 +3,9 @@ grasps and stops on the same 50 test seeds, and sign tests on the discordant see
 
     PYTHONPATH=. python results/hold-latch/compare.py
 
-Rows: stop 36's act-gchm-halt-d100 (two training seeds) and corract-gchm-d150
-(`results/hold-recipe/`), then each evaluation folder of this one (`NAME-standard/`).
+Rows: stop 35's act-gchm-d100 (`results/act-demos/`), stop 36's act-gchm-halt-d100 (two training
+seeds) and corract-gchm-d150 (`results/hold-recipe/`), then each evaluation folder of this one
+(`NAME-standard/`).
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ _spec.loader.exec_module(_recipe)
 
 
 def main() -> None:
-    base = {n: _recipe._eval(RECIPE / f"{n}-standard") for n in BASE}
+    base = {"act-gchm-d100": _recipe._eval(RECIPE.parent / "act-demos" / "act-gchm-d100-standard")}
+    base.update({n: _recipe._eval(RECIPE / f"{n}-standard") for n in BASE})
     new = {
         n: _recipe._eval(HERE / f"{n}-standard") for n in NEW if (HERE / f"{n}-standard").is_dir()
     }

@@ -39,7 +39,7 @@ sim:
   - hand_eye
 data:
   train_scenario: standard
-  episodes: 50
+  episodes: 100
   workers: 2
   keep_failed: false
   record_noise:
@@ -47,7 +47,7 @@ data:
     tau: 2.0
     release_tau: 0.3
   expert_feature: nearest
-  expert_brake_seconds: 3.0
+  expert_brake_seconds: 0.25
   record_hold_seconds: null
   image_height: 48
   image_width: 64
@@ -79,12 +79,19 @@ policy:
     query_pos: fixed
     relative_dims: []
     state_velocity: false
-    state_effort: []
+    state_effort:
+    - 6
     shift_pixels: 0
-    grip_clock_seconds: 0.0
+    grip_clock_seconds: 3.5
     grip_onset_force: 3.0
-    motion_weight: 0.0
-    hold_dims: []
+    motion_weight: 1.0
+    hold_dims:
+    - 0
+    - 1
+    - 2
+    - 3
+    - 4
+    - 5
     hold_rest_rad: 0.005
     hold_weight: 1.0
     hold_threshold: 0.5
@@ -106,12 +113,19 @@ policy:
     query_pos: fixed
     relative_dims: []
     state_velocity: false
-    state_effort: []
+    state_effort:
+    - 6
     shift_pixels: 0
-    grip_clock_seconds: 0.0
+    grip_clock_seconds: 3.5
     grip_onset_force: 3.0
-    motion_weight: 0.0
-    hold_dims: []
+    motion_weight: 1.0
+    hold_dims:
+    - 0
+    - 1
+    - 2
+    - 3
+    - 4
+    - 5
     hold_rest_rad: 0.005
     hold_weight: 1.0
     hold_threshold: 0.5
@@ -155,8 +169,8 @@ policy:
     ema_max_decay: 0.9999
     ema_update_after_step: 0
 train:
-  epochs: 8
-  max_steps: -1
+  epochs: 10
+  max_steps: 3448
   seed: null
   batch_size: 32
   accelerator: cpu
@@ -174,7 +188,7 @@ train:
   eval_episodes: 4
   eval_scenario: standard
   eval_seed_offset: 50000
-  end_padding: mask
+  end_padding: hold
   recipe:
     act:
       optimizer: adamw

@@ -23,10 +23,23 @@ data:
   # The expert takes the fin nearest the tool, not one at random: one mode per start (README,
   # "Which fin the expert takes"). Measured (results/nearest-hold/, corract, 50 test episodes
   # of `standard`): 15/50 strict successes and 30 grasps against 7/50 and 24 with random fins.
-  # train.end_padding stays mask: hold as well gave 13/50, no gain.
+  # (train.end_padding hold alone then gave 13/50, no gain; it is set below as part of the
+  # hold recipe.)
   expert_feature: nearest
+  # 100 demonstrations, not 50 (results/act-demos/, act: grasps 65% -> 82-92% of 50 test episodes,
+  # p <= 0.002 at 150), from an expert that halts the held target within 0.25 s of the grasp
+  # rather than braking it over 3 s (results/hold-latch/: the learned hold on either data, 37-42/50
+  # and 38/50 strict; the halting data make the policy latch 1 s after the grasp instead of 2.5 s).
+  episodes: 100
+  expert_brake_seconds: 0.25
 train:
-  epochs: 8
+  # 3,448 optimizer steps (9 epochs of the 100 demonstrations' pairs at batch 32), the budget
+  # every result in results/hold-latch/ trained for; epochs 10 only bounds it.
+  epochs: 10
+  max_steps: 3448
+  # Chunk steps past a demonstration's end train as holding its last action (the demonstration
+  # ends at rest; diffusion_policy pads the same way), part of the recipe below.
+  end_padding: hold
   batch_size: 32  # 1.4x the samples/s of 16 (per-step overhead of the small transformer)
   # bf16-mixed where the CPU has bf16 hardware (AMX / AVX512_BF16: 1.3x (act) to 1.6x (dp) the
   # samples/s of fp32 on such a 2-core Xeon, README), else 32-true (bf16 is emulated without it:
@@ -42,7 +55,7 @@ train:
   #   budget, annealed (ACT's constant rate suits its runs of thousands of epochs).
   # - act, corract: grad_clip 10 (LeRobot's norm; ACT's code does not clip): a guard for the
   #   10x rate.
-  # - dp: warmup_steps 100, not 500: 500 would be a quarter of the run.
+  # - dp: warmup_steps 100, not 500 (diffusion_policy's, for runs of hundreds of epochs).
   recipe:
     act: &act_cpu_recipe
       {lr: 1.0e-4, lr_backbone: 1.0e-4, grad_clip: 10.0, scheduler: cosine, warmup_steps: 100}
@@ -53,8 +66,17 @@ policy:
   # ResNet-18 gives at 96x128), 36 visual tokens, 24 cost tokens. One ResNet shared by the three
   # cameras (as ACT's code), d_model 128; the layer counts stay the paper's (4 / 7 / 4, 3 spatial
   # blocks).
+  # The hold recipe (README, "The learned hold"; results/hold-latch/, 50 test episodes of
+  # `standard` each): act 37/50 and 42/50 strict over two training seeds, corract 40/50, against
+  # act's 27/50 and 21/50 with the same recipe but no hold (paired p = 0.021 and 6e-6).
+  # - state_effort [6]: the finger force enters the state (the grasp is felt, not only seen);
+  # - grip_clock_seconds 3.5: a clock since the finger force first reached grip_onset_force;
+  # - motion_weight 1.0: an L1 on the chunk's step-to-step motion (results/act-demos/);
+  # - hold_dims: the arm's six joints get the learned hold: a head that predicts the
+  #   demonstration has come to rest, after which the policy keeps those joints still.
   act: &act_cpu
-    {d_model: 128, dim_feedforward: 512, n_heads: 4, backbone_layers: 3, shared_backbone: true}
+    {d_model: 128, dim_feedforward: 512, n_heads: 4, backbone_layers: 3, shared_backbone: true,
+     state_effort: [6], grip_clock_seconds: 3.5, motion_weight: 1.0, hold_dims: [0, 1, 2, 3, 4, 5]}
   corract: {<<: *act_cpu}
   # DP samples with DDIM in 10 steps (diffusion_policy's fast variant; DDPM 100 stays
   # available: scheduler ddpm, num_inference_steps 100; the trained network is the same).

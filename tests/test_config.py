@@ -80,8 +80,8 @@ def test_dvc_composes_exactly_what_corract_writes(tmp_path: Path) -> None:
 
 
 def test_a_set_key_wins_over_the_profile() -> None:
-    """`dvc exp run -S train.epochs=2` under cpu (which sets 8 epochs) trains 2 epochs."""
-    assert compose_params("cpu").train.epochs == 8
+    """`dvc exp run -S train.epochs=2` under cpu (which sets 10 epochs) trains 2 epochs."""
+    assert compose_params("cpu").train.epochs == 10
     assert compose_params(None, ["train.epochs=2"]).train.epochs == 2
     p = compose_params(None, ["profile=smoke", "train.epochs=2"])
     assert (p.profile, p.train.epochs, p.sim.image_height) == ("smoke", 2, 48)

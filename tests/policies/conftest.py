@@ -34,7 +34,10 @@ def _smooth_actions(b: int, k: int, d: int, g: torch.Generator) -> torch.Tensor:
 def _make_batch(
     f: PolicyFeatures, b: int, seed: int = 0, prev_cameras: tuple[str, ...] | None = None
 ) -> dict:
-    """A raw batch: uint8 images, qpos, actions (with the last two steps padded)."""
+    """A raw batch with every key of the data contract (`corract/data/dataset.py`): uint8
+    images, qpos, actions (the last two steps padded), efforts (7: J1..J6 and the finger), the
+    grip clock and the hold label (the chunk's last three steps at rest), so that a profile's
+    policy with state_effort, a grip clock or a hold head finds what it reads."""
     g = torch.Generator().manual_seed(seed)
     shape = (b, 3, f.image_height, f.image_width)
     img = lambda: torch.randint(0, 256, shape, generator=g, dtype=torch.uint8)
@@ -47,6 +50,9 @@ def _make_batch(
         "prev_images": {c: img() for c in (f.cameras if prev_cameras is None else prev_cameras)},
         "action": _smooth_actions(b, f.chunk_size, f.action_dim, g),
         "action_is_pad": pad,
+        "effort": torch.randn(b, 7, generator=g),
+        "grip_seconds": torch.rand(b, generator=g) * 5.0,
+        "hold": (torch.arange(f.chunk_size) >= f.chunk_size - 3).float().expand(b, -1).clone(),
     }
 
 

@@ -56,7 +56,7 @@ def test_the_hold_loss_trains_the_head(name, smoke_features, make_batch) -> None
     f = smoke_features
     torch.manual_seed(0)
     policy = _policy(name, f, hold_weight=2.0)
-    batch = make_batch(f, 2, 3, policy.prev_cameras)
+    batch = {k: v for k, v in make_batch(f, 2, 3, policy.prev_cameras).items() if k != "hold"}
     with pytest.raises(KeyError, match="hold: a policy with hold_dims needs"):
         policy.compute_loss(batch)
     labels = torch.zeros(2, f.chunk_size)

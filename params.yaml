@@ -170,7 +170,7 @@ policy:
     ema_update_after_step: 0
 train:
   epochs: 10
-  max_steps: 3448
+  max_steps: 2000
   seed: null
   batch_size: 32
   accelerator: cpu

@@ -33,10 +33,12 @@ data:
   episodes: 100
   expert_brake_seconds: 0.25
 train:
-  # 3,448 optimizer steps (9 epochs of the 100 demonstrations' pairs at batch 32), the budget
-  # every result in results/hold-latch/ trained for; epochs 10 only bounds it.
+  # 2,000 optimizer steps (5.2 epochs of the 100 demonstrations' pairs at batch 32), the cosine
+  # schedule annealed over them; epochs 10 only bounds it. The results in results/hold-latch/
+  # trained 3,448 steps (stop 38: 138 min for the three trainings, over the 90 of issue 6/9);
+  # eval/success on the validation episodes was at 1 from step 1,520 (corract) and 2,280 (act).
   epochs: 10
-  max_steps: 3448
+  max_steps: 2000
   # Chunk steps past a demonstration's end train as holding its last action (the demonstration
   # ends at rest; diffusion_policy pads the same way), part of the recipe below.
   end_padding: hold

@@ -37,6 +37,9 @@ train:
   # schedule annealed over them; epochs 10 only bounds it. The results in results/hold-latch/
   # trained 3,448 steps (stop 38: 138 min for the three trainings, over the 90 of issue 6/9);
   # eval/success on the validation episodes was at 1 from step 1,520 (corract) and 2,280 (act).
+  # Measured at 2,000 (stop 39, results/steps2000/, fp32 on a host without bf16): act 37/50 and
+  # corract 34/50 strict on the 50 test seeds of `standard`, against 37/50 and 40/50 at 3,448
+  # (sign tests p = 1 and 0.15).
   epochs: 10
   max_steps: 2000
   # Chunk steps past a demonstration's end train as holding its last action (the demonstration

@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         hold_label=getattr(policy, "hold_label", None),
     )
     pick = np.linspace(0, len(ds) - 1, a.frames).round().astype(int)
-    dt = 1.0 / float(ds0.cache.attrs["fps"]) if "fps" in ds0.cache.attrs else 0.1
+    dt = 1.0 / float(ds0.cache.attrs["fps"])  # every pair cache records its rate
     hz = a.horizon
     l1, rp, rd, spread = [], [], [], []
     for lo in range(0, len(pick), 16):

@@ -431,3 +431,26 @@ def check_point(project: str | os.PathLike, sweep: Sweep, point: Point) -> None:
         resolve(copy.deepcopy(mapping), source="params")
     except ConfigError as err:
         raise ConfigError(f"{label}: {err}") from None
+
+
+def point_metrics(metrics: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """The metrics files (file -> data, as `dvc exp show` gives them) that a point's stages wrote.
+
+    An experiment's commit holds every metrics file of the baseline, also those of policies and
+    scenarios the point did not run: a point with `eval.policies: [act]` still carries
+    `models/dp.json` and `results/eval/dp-*/metrics.json` of the baseline's training. A file
+    whose `policy` (`scenario`) entry lies outside the point's `eval.policies` (`eval.scenarios`)
+    override is such a file and is left out; a file naming neither (results/limits.json) stays.
+    """
+    keep = {}
+    for file, data in metrics.items():
+        if isinstance(data, Mapping):
+            stale = [
+                data[field] not in overrides[key]
+                for field, key in (("policy", "eval.policies"), ("scenario", "eval.scenarios"))
+                if field in data and isinstance(overrides.get(key), list)
+            ]
+            if any(stale):
+                continue
+        keep[file] = data
+    return keep

@@ -10,7 +10,8 @@ running `dvc exp run --temp --allow-missing -n <name>-<key> -S profile=P -S key=
 copy would otherwise track into itself). A point whose experiment already exists on the current
 baseline commit is skipped; a point whose experiment is gone is rerun, its unchanged stages
 restored from DVC's run cache.
-When the points are done the flow reads every point's metrics (`dvc exp show --json`), logs one
+When the points are done the flow reads every point's metrics (`dvc exp show --json`; only the
+files its stages wrote, `corract.sweep.point_metrics`), logs one
 MLflow run per point (`sweep-<exp>`: tags corract.sweep_id / corract.sweep_point / kind
 sweep-point, the overrides as params, the metrics as `<file>/<name>`; not twice for one sweep and
 point), and writes the manifest `results/sweeps/<sweep id>.json` (points, experiments, metrics)
@@ -51,7 +52,15 @@ from prefect.cache_policies import NO_CACHE
 
 import pipeline  # noqa: F401  (telemetry defaults, PREFECT_HOME)
 from corract.schema import ConfigError
-from corract.sweep import TAG_POINT, TAG_SWEEP, Point, RunnerSpec, Sweep, load_grid
+from corract.sweep import (
+    TAG_POINT,
+    TAG_SWEEP,
+    Point,
+    RunnerSpec,
+    Sweep,
+    load_grid,
+    point_metrics,
+)
 
 SWEEP_ID_ENV = "CORRACT_SWEEP_ID"
 SWEEP_POINT_ENV = "CORRACT_SWEEP_POINT"
@@ -394,7 +403,7 @@ def sweep(
         found = shown.get(p.exp_name) or {}
         points.append(
             {**out, "overrides": p.overrides, "baseline": base,
-             "metrics": found.get("metrics") or {}}
+             "metrics": point_metrics(found.get("metrics") or {}, p.overrides)}
         )  # fmt: skip
     log_point_runs(uri, s, points)
     path = write_manifest(project, s, points)

@@ -237,3 +237,24 @@ def test_stage_deps_cover_every_module_its_command_imports(stage: str) -> None:
         and not any(f == d or f.is_relative_to(d) for d in declared)
     )
     assert not missing, f"dvc.yaml {stage}: deps miss {missing}"
+
+
+def test_uncached_outputs_that_stages_read_travel_with_git() -> None:
+    """An output kept out of DVC's cache (`cache: false`) that another stage reads must be in git:
+    `dvc exp run --temp` (every sweep point) and a fresh clone get git's files and the cache's,
+    nothing else. An ignored one is missing there, and the stage that reads it fails after
+    its upstream stages ran (stop 40: every evaluate of a sweep point, on the bench's latency
+    file, after a 46-minute training)."""
+    from dvc.repo import Repo
+
+    with Repo(str(ROOT)) as repo:
+        stages = list(repo.index.stages)
+        read = {d.def_path for st in stages for d in st.deps}
+        uncached = sorted(
+            o.def_path for st in stages for o in st.outs if not o.use_cache and o.def_path in read
+        )
+    assert uncached, "no uncached output is read by a stage: the check has nothing to check"
+    ignored = subprocess.run(
+        ["git", "check-ignore", "--no-index", *uncached], cwd=ROOT, capture_output=True, text=True
+    ).stdout.split()
+    assert not ignored, f"uncached outputs read by stages but ignored by git: {ignored}"

@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from corract.schema import ConfigError
-from corract.sweep import RunnerSpec, dvc_params, hydra_override, load_grid
+from corract.sweep import RunnerSpec, dvc_params, hydra_override, load_grid, point_metrics
 from corract.sweep_summary import runs_frame, sweep_summary, t975
 from pipeline.tracking import sweep_tags
 
@@ -43,6 +43,30 @@ def test_builtin_grids_validate_against_the_repository_params() -> None:
     gap = load_grid(REPO / "sweeps" / "gap.yaml", REPO, check_points=False)
     assert [p.overrides["data.pair_gap"] for p in gap.points] == [1, 3, 5]
     assert gap.points[0].overrides["eval.policies"] == ["corract"]
+    part = load_grid("seeds-standard", REPO, check_points=False)
+    assert [p.overrides for p in part.points] == [
+        {"eval.policies": ["act", "corract"], "eval.scenarios": ["standard"], "train.seed": s}
+        for s in (None, 1, 2)
+    ]
+    assert part.runner.workers == 2 and part.targets == ("evaluate",)
+
+
+def test_a_points_metrics_leave_out_the_baselines_files_it_did_not_write() -> None:
+    shown = {
+        "models/act.json": {"policy": "act", "val_loss": 0.1},
+        "models/dp.json": {"policy": "dp", "val_loss": 0.3},
+        "results/eval/act-standard/metrics.json": {"policy": "act", "scenario": "standard"},
+        "results/eval/act-low_light/metrics.json": {"policy": "act", "scenario": "low_light"},
+        "results/eval/dp-standard/metrics.json": {"policy": "dp", "scenario": "standard"},
+        "results/limits.json": {"j1": 0.2},
+    }
+    point = {"eval.policies": ["act"], "eval.scenarios": ["standard"], "train.seed": 1}
+    assert sorted(point_metrics(shown, point)) == [
+        "models/act.json",
+        "results/eval/act-standard/metrics.json",
+        "results/limits.json",
+    ]
+    assert point_metrics(shown, {"train.seed": 1}) == shown  # every stage ran: every file is its
 
 
 def test_ids_are_stable_and_names_follow_the_content(tmp_path: Path) -> None:

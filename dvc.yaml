@@ -314,10 +314,14 @@ stages:
           cache: false
   report:
     # tables, figures and C1-C6 verdicts from whichever evaluations exist (corract/report)
-    cmd: corract report --eval-dir results/eval --out results/report --limits results/limits.json
+    cmd: >-
+      corract report --eval-dir results/eval --out results/report --limits results/limits.json
+      --sweeps results/sweeps
     deps:
       - results/eval
       - results/limits.json
+      # the sweeps' manifests: a seeds sweep's spread across training seeds feeds C1
+      - results/sweeps
       - corract  # the report reads policies' files and scenarios' grids: cheap to rerun
       - sim
       - pipeline/__init__.py

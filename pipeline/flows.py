@@ -8,15 +8,19 @@ running `dvc exp run --temp --allow-missing -n <name>-<key> -S profile=P -S key=
 (CORRACT_SWEEP_ID, CORRACT_SWEEP_POINT: the stages' MLflow runs tag themselves with
 `pipeline.tracking.sweep_tags`) and MLFLOW_TRACKING_URI set to the project's store (a `--temp`
 copy would otherwise track into itself). A point whose experiment already exists on the current
-baseline commit is skipped; a point whose experiment is gone is rerun, its unchanged stages
-restored from DVC's run cache.
+baseline commit is skipped. A point of the sweep's manifest whose fingerprint is unchanged
+(`point_fingerprint`: its composed params, the files its stages and those upstream depend on,
+their dvc.lock entries) is kept from the manifest: a commit of results, a fresh clone or
+another machine does not rerun it. Any other point runs, its unchanged stages restored from
+DVC's run cache.
 When the points are done the flow reads every point's metrics (`dvc exp show --json`; only the
 files its stages wrote, `corract.sweep.point_metrics`), logs one
 MLflow run per point (`sweep-<exp>`: tags corract.sweep_id / corract.sweep_point / kind
 sweep-point, the overrides as params, the metrics as `<file>/<name>`; not twice for one sweep and
 point), and writes the manifest `results/sweeps/<sweep id>.json` (points, experiments, metrics)
-that `corract sweep summary ID` reads; each point's DVC output goes to
-`results/sweeps/<sweep id>/<exp>.log`.
+that `corract sweep summary ID` and the report (corract/report/seeds.py) read; each point's DVC
+output goes to `results/sweep-logs/<sweep id>/<exp>.log` (not under results/sweeps, which the
+report stage depends on and git keeps: logs are neither).
 
 Task runners (`task_runner`): threads (default) or processes on this machine, `workers` points
 at a time; a Dask cluster (prefect-dask): a scheduler's address, or without one a LocalCluster of
@@ -58,6 +62,7 @@ from corract.sweep import (
     Point,
     RunnerSpec,
     Sweep,
+    dvc_params,
     load_grid,
     point_metrics,
 )
@@ -65,6 +70,7 @@ from corract.sweep import (
 SWEEP_ID_ENV = "CORRACT_SWEEP_ID"
 SWEEP_POINT_ENV = "CORRACT_SWEEP_POINT"
 MANIFEST_DIR = Path("results") / "sweeps"
+LOG_DIR = Path("results") / "sweep-logs"
 LOCK_RETRIES = 5  # `dvc exp run` starts that found DVC's repository lock held by another point
 
 
@@ -148,6 +154,64 @@ def manifest_path(project: str | os.PathLike, sweep_id: str) -> Path:
     return Path(project) / MANIFEST_DIR / f"{sweep_id}.json"
 
 
+def stage_closure(
+    project: str | os.PathLike, targets: Sequence[str]
+) -> tuple[list[str], dict[str, Any]]:
+    """The target stages and every stage upstream of them (all stages without targets): the
+    paths they depend on, and their entries of the project's dvc.lock."""
+    import yaml
+    from dvc.repo import Repo
+
+    with Repo(str(project)) as repo:
+        stages = (
+            {st for t in targets for st in repo.stage.collect(t, with_deps=True)}
+            if targets
+            else set(repo.index.stages)
+        )
+        paths = sorted({str(d.def_path) for st in stages for d in st.deps} | {"dvc.yaml"})
+        names = {st.addressing for st in stages}
+    lock_file = Path(project) / "dvc.lock"
+    lock = (yaml.safe_load(lock_file.read_text()) or {}) if lock_file.is_file() else {}
+    entries = {n: e for n, e in (lock.get("stages") or {}).items() if n in names}
+    return paths, entries
+
+
+def point_fingerprint(
+    project: str | os.PathLike, params: Any, paths: Sequence[str], lock: dict[str, Any]
+) -> str:
+    """What a point's results are made of, as one hash: its params (as `dvc exp run -S` composes
+    them), the bytes of every file under `paths` that a `--temp` copy would hold (git's tracked
+    and untracked-but-not-ignored files: code, dvc.yaml), and the dvc.lock entries of its stages
+    (the committed data and models a restored stage stands on). Independent of commits, so a
+    manifest's point stays valid across commits, clones and machines while these are unchanged.
+    """
+    import hashlib
+
+    listed = _git(project, "ls-files", "-co", "--exclude-standard", "--", *paths)
+    h = hashlib.sha256(json.dumps([params, lock], sort_keys=True, default=str).encode())
+    for name in sorted(set(listed.splitlines())):
+        f = Path(project) / name
+        if f.is_file():
+            h.update(f"{name}\0".encode() + hashlib.sha256(f.read_bytes()).digest())
+    return h.hexdigest()[:16]
+
+
+def kept_points(project: str | os.PathLike, sweep_id: str) -> dict[str, dict[str, Any]]:
+    """The points of the sweep's manifest (results/sweeps/<id>.json) that finished, by key."""
+    path = manifest_path(project, sweep_id)
+    if not path.is_file():
+        return {}
+    try:
+        points = json.loads(path.read_text()).get("points") or []
+    except json.JSONDecodeError as err:
+        raise RuntimeError(f"{path}: not valid JSON ({err}); move it away to rerun") from None
+    return {
+        p["key"]: p
+        for p in points
+        if p.get("status") in ("ran", "skipped", "kept") and p.get("fingerprint")
+    }
+
+
 # ---------------------------------------------------------------------------- one point
 def point_env(
     point: Point, sweep_id: str, tracking: str | None = None, threads: int | None = None
@@ -208,7 +272,7 @@ def run_point(
         return {**outcome, "status": "skipped", "rev": rev, "seconds": 0.0}
     cmd = point_command(point, profile, targets, dvc)
     env = point_env(point, sweep_id, tracking, threads)
-    log = Path(log_dir or Path(project) / MANIFEST_DIR / sweep_id) / f"{point.exp_name}.log"
+    log = Path(log_dir or Path(project) / LOG_DIR / sweep_id) / f"{point.exp_name}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     for attempt in range(LOCK_RETRIES + 1):
         proc = subprocess.run(
@@ -381,35 +445,61 @@ def sweep(
     tracking.ensure_experiment(uri)  # before parallel stages open the store
     base = baseline(project)
     logger.info("sweep %s: %d points on %s", s.sweep_id, len(s.points), base[:12])
-    futures = [
-        point_task.with_options(task_run_name=f"point-{p.index}-{p.exp_name}").submit(
+    paths, lock = stage_closure(project, s.targets)
+    fingerprints = {
+        p.key: point_fingerprint(project, dvc_params(project, p.set_args(s.profile)[1::2]),
+                                 paths, lock)
+        for p in s.points
+    }  # fmt: skip
+    before = kept_points(project, s.sweep_id)
+    kept = {
+        p.key: {**before[p.key], "index": p.index, "status": "kept"}
+        for p in s.points
+        if p.key in before
+        and before[p.key]["fingerprint"] == fingerprints[p.key]
+        and exp_ref(project, p.exp_name, base) is None  # its experiment here is the fresher
+    }
+    for k in kept.values():
+        run_on = str(k.get("baseline"))[:12]
+        logger.info("point %d %s: kept from the manifest (run on %s; nothing it is made of has "
+                    "changed since)", k["index"], k["exp_name"], run_on)  # fmt: skip
+    futures = {
+        p.key: point_task.with_options(task_run_name=f"point-{p.index}-{p.exp_name}").submit(
             p, s.sweep_id, s.profile, list(s.targets), project, dvc, uri, threads
         )
         for p in s.points
-    ]
+        if p.key not in kept
+    }
     outcomes, errors = [], []
-    for p, fut in zip(s.points, futures, strict=True):
+    for p in s.points:
+        if p.key in kept:
+            outcomes.append(kept[p.key])
+            continue
         try:
-            outcomes.append(fut.result())
+            outcomes.append(futures[p.key].result())
         except Exception as err:
             errors.append(str(err))
             outcomes.append(
                 {"index": p.index, "key": p.key, "exp_name": p.exp_name, "status": "failed",
                  "error": str(err)[-4000:]}
             )  # fmt: skip
-    shown = exp_metrics(project, dvc)
+    shown = exp_metrics(project, dvc) if futures else {}
     points = []
     for p, out in zip(s.points, outcomes, strict=True):
+        if out["status"] == "kept":
+            points.append(out)
+            continue
         found = shown.get(p.exp_name) or {}
         points.append(
             {**out, "overrides": p.overrides, "baseline": base,
+             "fingerprint": fingerprints[p.key] if out["status"] != "failed" else None,
              "metrics": point_metrics(found.get("metrics") or {}, p.overrides)}
         )  # fmt: skip
     log_point_runs(uri, s, points)
     path = write_manifest(project, s, points)
     ran = sum(p["status"] == "ran" for p in points)
-    skipped = sum(p["status"] == "skipped" for p in points)
-    logger.info("sweep %s: %d ran, %d skipped, %d failed -> %s",
+    skipped = sum(p["status"] in ("skipped", "kept") for p in points)
+    logger.info("sweep %s: %d ran, %d skipped or kept, %d failed -> %s",
                 s.sweep_id, ran, skipped, len(errors), path)  # fmt: skip
     if errors:
         raise RuntimeError(
@@ -476,6 +566,18 @@ def sweep_runs(project: str | os.PathLike, sweep_id: str, source: str = "auto") 
 
 
 def point_status(project: str | os.PathLike, s: Sweep) -> list[tuple[Point, str | None]]:
-    """Each point and its experiment's commit on the current baseline (None: not run)."""
+    """Each point and its experiment's commit on the current baseline, else "kept" (the sweep's
+    manifest holds it with an unchanged fingerprint), else None (it would run)."""
     base = baseline(project)
-    return [(p, exp_ref(project, p.exp_name, base)) for p in s.points]
+    before = kept_points(project, s.sweep_id)
+    if before:
+        paths, lock = stage_closure(project, s.targets)
+    out: list[tuple[Point, str | None]] = []
+    for p in s.points:
+        rev = exp_ref(project, p.exp_name, base)
+        if rev is None and p.key in before:
+            params = dvc_params(project, p.set_args(s.profile)[1::2])
+            if before[p.key]["fingerprint"] == point_fingerprint(project, params, paths, lock):
+                rev = "kept"
+        out.append((p, rev))
+    return out

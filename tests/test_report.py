@@ -351,6 +351,44 @@ def test_missing_data_and_a_contradiction(tmp_path, model, smoke):
     ).is_file()
 
 
+def test_a_seeds_sweep_decides_c1_and_enters_the_report(tmp_path, model, smoke):
+    """One run each says corract 4/20 < act 16/20; a seeds sweep of both says the opposite with
+    its spread: C1's standard-vs-act part is then the sweep's (test_missing_data_... is the
+    same folders without it)."""
+    root = tmp_path / "eval"
+    write_eval_dir(root, model, "corract", "standard", main_outcomes("corract", 4, 5, 0.1, 1, 0.01))
+    write_eval_dir(root, model, "act", "standard", main_outcomes("act", 16, 16, 0.05, 1, 0.001))
+    sweeps = tmp_path / "sweeps"
+    sweeps.mkdir()
+    points = [
+        {
+            "status": "ran",
+            "overrides": {"train.seed": seed},
+            "metrics": {
+                f"results/eval/{p}-standard/metrics.json": {
+                    "policy": p,
+                    "scenario": "standard",
+                    "success_rate": r,
+                    "episodes": 20,
+                }
+                for p, r in (("corract", ours), ("act", theirs))
+            },
+        }
+        for seed, ours, theirs in ((None, 0.85, 0.3), (1, 0.9, 0.35), (2, 0.8, 0.25))
+    ]
+    body = {"sweep_id": "seeds-t", "profile": "smoke", "swept": ["train.seed"], "points": points}
+    (sweeps / "seeds-t.json").write_text(json.dumps(body))
+    out = tmp_path / "report"
+    s = build_report(root, out, smoke, models_dir=tmp_path / "none", sweeps_dir=sweeps)
+    c1 = next(c for c in json.loads((out / "claims.json").read_text()) if c["claim"] == "C1")
+    (part,) = c1["parts"]
+    assert part["label"] == "standard: corract > act (across seeds)"
+    assert part["status"] == REPRODUCES, part
+    assert s["across_seeds"]["act/standard"]["seeds"] == 3
+    text = (out / "REPORT.md").read_text()
+    assert "## Across training seeds" in text and "null: 85% (20)" in text
+
+
 # ---------------------------------------------------------------------- figures, MLflow
 def test_figures_are_written_and_logged(report, tracking):
     import mlflow

@@ -278,3 +278,38 @@ def test_a_points_environment_carries_its_threads_unless_the_user_set_them(monke
     assert "OMP_NUM_THREADS" not in point_env(point, "sw-1")
     monkeypatch.setenv("OMP_NUM_THREADS", "7")
     assert point_env(point, "sw-1", threads=3)["OMP_NUM_THREADS"] == "7"
+
+
+def test_the_summary_command_aggregates_over_train_seed(tmp_path: Path, monkeypatch) -> None:
+    """`corract sweep summary ID` of a `train.seed` sweep (sweeps/seeds*.yaml): one row per policy
+    and metric over the three seeds, not one per seed (stop 40: the command's default named
+    `seed` alone)."""
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    points = [
+        {
+            "key": f"k{i}",
+            "exp_name": f"seeds-k{i}",
+            "status": "ran",
+            "overrides": {"eval.policies": ["act"], "train.seed": seed},
+            "metrics": {
+                "results/eval/act-standard/metrics.json": {
+                    "policy": "act",
+                    "scenario": "standard",
+                    "success_rate": rate,
+                }
+            },
+        }
+        for i, (seed, rate) in enumerate(((None, 0.65), (1, 0.8), (2, 0.6)))
+    ]
+    (tmp_path / "results" / "sweeps").mkdir(parents=True)
+    manifest = {"sweep_id": "seeds-t", "swept": ["train.seed"], "points": points}
+    (tmp_path / "results" / "sweeps" / "seeds-t.json").write_text(json.dumps(manifest))
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "summary.csv"
+    res = CliRunner().invoke(app, ["sweep", "summary", "seeds-t", "--csv", str(out)])
+    assert res.exit_code == 0, res.output
+    (row,) = pd.read_csv(out).query("metric == 'success_rate'").itertuples()
+    assert row.n == 3 and math.isclose(row.mean, (0.65 + 0.8 + 0.6) / 3)

@@ -83,7 +83,7 @@ def make_project(root: Path, stage_params: str = "[seed, data]") -> Path:
         "    metrics: [judge.json: {cache: false}]\n"
     )
     (root / ".gitignore").write_text(
-        "/mlflow.db\n/mlartifacts/\n/results/sweeps/\n/toy.lightning\n"
+        "/mlflow.db\n/mlartifacts/\n/results/sweeps/\n/results/sweep-logs/\n/toy.lightning\n"
     )
     _run(["git", "add", "-A"], root)
     _run(["git", "commit", "-qm", "tiny project"], root)
@@ -218,6 +218,40 @@ def test_rerun_skips_points_already_run(local: tuple[Path, dict]) -> None:
     runs = _mlflow_runs(project, first["sweep_id"])
     assert (runs["tags.kind"] == "toy").sum() == 2  # no stage ran again
     assert (runs["tags.kind"] == "sweep-point").sum() == 2  # no second sweep-point run
+
+
+def test_a_manifests_points_are_kept_across_commits_and_clones(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A sweep longer than one sitting: its manifest, committed, carries the finished points to a
+    new commit and a fresh clone (no experiments, no DVC cache, no MLflow store there) without
+    running them; a change to what they are made of (a stage's code) runs them again."""
+    from pipeline.flows import manifest_path, run_sweep
+
+    # each project tracks into its own store (mlflow.set_tracking_uri, as _mlflow_runs calls
+    # it, exports MLFLOW_TRACKING_URI, which project_tracking_uri would follow)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    project = make_project(tmp_path / "project")
+    first = run_sweep(SMOKE, project)
+    assert [p["status"] for p in first["points"]] == ["ran", "ran"]
+    manifest = manifest_path(project, first["sweep_id"]).relative_to(project)
+    _run(["git", "add", "-f", str(manifest)], project)
+    _run(["git", "commit", "-qm", "the sweep's results"], project)  # a new baseline
+    clone = tmp_path / "clone"
+    _run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
+    for key, value in (("user.email", "test@example.com"), ("user.name", "test")):
+        _run(["git", "config", key, value], clone)
+    again = run_sweep(SMOKE, clone)
+    assert [p["status"] for p in again["points"]] == ["kept", "kept"]
+    assert _scores(again) == _scores(first)
+    runs = _mlflow_runs(clone, first["sweep_id"])
+    assert not (runs["tags.kind"] == "toy").any()  # no stage ran in the clone
+    assert (runs["tags.kind"] == "sweep-point").sum() == 2  # its own store has the points
+    (clone / "toy.py").write_text(TOY.replace("/ 100", "/ 1000"))
+    _run(["git", "commit", "-qam", "the stage changed"], clone)
+    changed = run_sweep(SMOKE, clone)
+    assert [p["status"] for p in changed["points"]] == ["ran", "ran"]
+    assert _scores(changed) != _scores(first)
 
 
 def test_a_point_at_the_pipelines_own_params_is_restored_not_rerun(tmp_path: Path) -> None:

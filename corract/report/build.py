@@ -26,6 +26,7 @@ from corract.report.claims import (
 )
 from corract.report.curves import load_curves
 from corract.report.load import ReportInputError, load_eval_dir
+from corract.report.seeds import load_seed_sweeps
 from corract.report.tables import (
     headline,
     oscillation_markdown,
@@ -99,12 +100,15 @@ def build_report(
     *,
     models_dir: str | Path | None = None,
     limits_path: str | Path | None = None,
+    sweeps_dir: str | Path | None = None,
     tracking_uri: str | None = None,
     log: bool = True,
 ) -> dict[str, Any]:
     """Write the report folder `out` (see the package docstring); return summary.json's data.
 
-    `tracking_uri`: where learning curves are read from and, with `log`, the report run goes.
+    `sweeps_dir`: the sweeps' manifests; a seeds sweep there gives the spread across training
+    seeds (corract.report.seeds), which C1 then uses. `tracking_uri`: where learning curves are
+    read from and, with `log`, the report run goes.
     """
     eval_dir, out = Path(eval_dir), Path(out)
     runs, notes = load_eval_dir(eval_dir)
@@ -118,6 +122,8 @@ def build_report(
     models_dir = Path(models_dir or params.paths.models_dir)
     limits_path = Path(limits_path) if limits_path else None
     expected = [(p, s) for p in params.eval.policies for s in params.eval.scenarios]
+    seeds, seed_notes = load_seed_sweeps(sweeps_dir, profile)
+    notes += seed_notes
     ctx: dict[str, Any] = {
         "eval_dir": str(eval_dir),
         "runs": runs,
@@ -131,7 +137,8 @@ def build_report(
         "missing": [f"{p} on {s}" for p, s in expected if (p, s) not in runs],
         "success": success_table(runs),
         "oscillation": oscillation_table(runs),
-        "claims": evaluate_claims(runs),
+        "seeds": seeds,
+        "claims": evaluate_claims(runs, seeds),
         "competence": competence(runs),
         "curves": load_curves(tracking_uri, profile, models_dir),
     }
@@ -147,6 +154,10 @@ def build_report(
         "claims_reproduced": sum(v.status == REPRODUCES for v in ctx["claims"]),
         "claims_not_reproduced": sum(v.status == NOT_REPRODUCED for v in ctx["claims"]),
         "competence": {p.label: f"{p.status}: {p.detail}" for p in ctx["competence"]},
+        "across_seeds": {
+            f"{p}/{sc}": {"seeds": r.n, "mean": r.mean, "std": r.std, "ci95": list(r.ci)}
+            for (p, sc), r in seeds.items()
+        },
     }
     with atomic_dir(out) as tmp:
         (tmp / "figures").mkdir()

@@ -18,6 +18,7 @@ import numpy as np
 
 from corract.report.load import EvalRun
 from corract.report.paper import MAIN_SCENARIOS, paper_relaxed, paper_success, policy_order
+from corract.report.seeds import SeedRates, SeedRuns, welch_difference
 from corract.report.stats import Mean, Rate, mean_interval, newcombe_difference, ratio_interval
 from corract.report.tables import joint_mean, rate
 
@@ -151,16 +152,41 @@ def _need(runs: Runs, pairs: list[tuple[str, str]], v: Verdict) -> bool:
 
 
 # ---------------------------------------------------------------------- C1 .. C6
-def c1(runs: Runs) -> Verdict:
+def compare_seeds(label: str, a: SeedRates, b: SeedRates) -> Part:
+    """Part 'a's mean strict success across its training seeds is higher than b's' (Welch)."""
+    d, lo, hi = welch_difference(a, b)
+    detail = (
+        f"corract {a.text()} vs {b.policy} {b.text()}: difference {100 * d:+.1f} pp "
+        f"[{100 * lo:+.1f}, {100 * hi:+.1f}] (per seed: "
+        f"{', '.join(f'{100 * r:.0f}' for r in a.rates)} vs "
+        f"{', '.join(f'{100 * r:.0f}' for r in b.rates)}%)"
+    )
+    if not math.isfinite(lo):
+        return Part(label, INCONCLUSIVE, detail, "no spread across seeds to bound the difference")
+    if lo > 0:
+        return Part(label, REPRODUCES, detail)
+    if hi < 0:
+        return Part(label, NOT_REPRODUCED, detail)
+    return Part(label, INCONCLUSIVE, detail, "difference's interval across seeds includes 0")
+
+
+def c1(runs: Runs, seeds: SeedRuns | None = None) -> Verdict:
     v = Verdict(
         "C1",
         "corract succeeds more often than ACT and DP in all five scenarios under the MASD limits",
         "strict success (grasp, stop, MASD J1/J2 within the limits) of corract vs each baseline "
-        "per scenario; Newcombe 95% interval of the difference above 0",
+        "per scenario; Newcombe 95% interval of the difference above 0; where a seeds sweep "
+        "trained both with at least 2 seeds (results/sweeps), the Welch 95% interval of the "
+        "difference of their mean per-seed success instead",
     )
+    seeds = seeds or {}
     for s in MAIN_SCENARIOS:
         for other in ("act", "dp"):
-            if _need(runs, [("corract", s), (other, s)], v):
+            ours, theirs = seeds.get(("corract", s)), seeds.get((other, s))
+            if ours is not None and theirs is not None and min(ours.n, theirs.n) >= 2:
+                label = f"{s}: corract > {other} (across seeds)"
+                v.parts.append(compare_seeds(label, ours, theirs))
+            elif _need(runs, [("corract", s), (other, s)], v):
                 part = compare_rates(
                     f"{s}: corract > {other}", rate(runs[("corract", s)]), rate(runs[(other, s)])
                 )
@@ -344,8 +370,9 @@ def c6(runs: Runs) -> Verdict:
 CLAIMS = (c1, c2, c3, c4, c5, c6)
 
 
-def evaluate_claims(runs: Runs) -> list[Verdict]:
-    return [f(runs) for f in CLAIMS]
+def evaluate_claims(runs: Runs, seeds: SeedRuns | None = None) -> list[Verdict]:
+    """C1-C6; C1 across training seeds where `seeds` (corract.report.seeds) covers a pair."""
+    return [c1(runs, seeds), *(f(runs) for f in CLAIMS[1:])]
 
 
 # ---------------------------------------------------------------------- competence

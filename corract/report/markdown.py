@@ -105,6 +105,36 @@ def claims_section(verdicts: list[claims_mod.Verdict]) -> str:
     return "\n".join(lines)
 
 
+def seeds_section(seeds: dict) -> list[str]:
+    """Strict success per training seed (corract.report.seeds), when a seeds sweep has run."""
+    if not seeds:
+        return []
+    rows = []
+    for (policy, scenario), r in sorted(seeds.items(), key=lambda kv: (kv[0][1], kv[0][0])):
+        lo, hi = r.ci
+        triples = zip(r.seeds, r.rates, r.episodes, strict=True)
+        per_seed = ", ".join(f"{s}: {100 * x:.0f}% ({n})" for s, x, n in triples)
+        spread = f"{100 * r.std:.1f}" if r.n > 1 else "-"
+        ci = f"[{100 * lo:.1f}, {100 * hi:.1f}]" if r.n > 1 else "-"
+        rows.append(
+            [scenario, policy, str(r.n), per_seed, f"{100 * r.mean:.1f}", spread, ci,
+             ", ".join(r.sweeps)]
+        )  # fmt: skip
+    return [
+        "## Across training seeds",
+        "",
+        "Strict success (%) of each training seed (`train.seed`; null is the profile's own, the "
+        "pipeline's models) with its episode count, from the seeds sweeps' manifests "
+        "(`results/sweeps/`); mean, std and 95% t interval across the seeds. C1 compares these "
+        "where both policies have 2 or more seeds.",
+        "",
+        md_table(
+            ["scenario", "policy", "seeds", "per seed", "mean", "std", "95% interval", "sweep"],
+            rows,
+        ),
+    ]
+
+
 def competence_section(parts: list[claims_mod.Part]) -> list[str]:
     """How each policy's `standard` success compares with the paper's (claims.competence)."""
     if not parts:
@@ -183,7 +213,7 @@ def render(ctx: dict[str, Any]) -> str:
         lines.append(f"- {note}")
     lines += ["", "## Success", "", "Strict and relaxed success (%), 95% Wilson intervals "]
     lines[-1] += "(`success.csv`).\n"
-    lines += [ctx["success_md"], "## Oscillation", ""]
+    lines += [ctx["success_md"], *seeds_section(ctx.get("seeds") or {}), "## Oscillation", ""]
     lines.append(
         "Per episode MASD (rad/s^2) and RMS jerk (rad/s^3), the mean over the six arm joints and "
         "J1, J2 alone; averaged over episodes, 95% t intervals (`oscillation.csv`). `Hz`: the "
@@ -208,6 +238,9 @@ def render(ctx: dict[str, Any]) -> str:
         f"- C4: 'high success' is a Monte Carlo success rate above {claims_mod.HIGH_SUCCESS:.0%}; "
         f"C6: 'rather than' is more than {claims_mod.MOSTLY:.0%} of DP's relaxed successes failing "
         "on MASD.",
+        "- Across training seeds (C1, where a seeds sweep has run): Welch's 95% interval of the "
+        "difference of mean per-seed success; it carries the training's spread, which one run's "
+        "episodes cannot show.",
         "- A claim over several comparisons needs all of them; one confident contradiction is "
         "enough to say it does not reproduce; missing ones leave it inconclusive.",
         "- Episodes of different policies share seeds (paired), but the intervals treat them as "

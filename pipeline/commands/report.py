@@ -30,6 +30,9 @@ def register(app: typer.Typer) -> None:
         profile: str = profile_option(),
         models_dir: Path = typer.Option(None, help="training summaries (default paths.models_dir)"),
         limits: Path = typer.Option(Path("results/limits.json"), help="`corract limits` output"),
+        sweeps: Path = typer.Option(
+            Path("results/sweeps"), help="sweep manifests: a seeds sweep's spread feeds C1"
+        ),
         tracking_uri: str = typer.Option(None, help="MLflow URI (default: the project's)"),
         mlflow: bool = typer.Option(True, "--mlflow/--no-mlflow", help="read and log MLflow"),
         log: bool = typer.Option(True, "--log/--no-log", help="log the report as an MLflow run"),
@@ -48,6 +51,7 @@ def register(app: typer.Typer) -> None:
             params,
             models_dir=models_dir,
             limits_path=limits,
+            sweeps_dir=sweeps,
             tracking_uri=uri,
             log=log,
         )

@@ -44,7 +44,7 @@ def _describe(s, statuses, runner) -> None:
     )
     width = max(len(p.exp_name) for p in s.points)
     for p, rev in statuses:
-        status = f"done {rev[:7]}" if rev else "pending"
+        status = "kept" if rev == "kept" else f"done {rev[:7]}" if rev else "pending"
         overrides = " ".join(a for a in p.set_args(s.profile)[3::2]) or "-"
         typer.echo(f"  {p.index:>3}  {p.exp_name:<{width}}  {status:<12}  {overrides}")
 
@@ -93,7 +93,9 @@ def run(
 def summary(
     sweep_id: str = typer.Argument(..., help="the sweep's id (corract sweep GRID --dry-run)"),
     source: str = typer.Option("auto", help="auto, manifest (results/sweeps/ID.json) or mlflow"),
-    over: str = typer.Option("seed", help="the swept key to aggregate over"),
+    over: list[str] = typer.Option(
+        [], help="a swept key to aggregate over (repeatable; default: seed and train.seed)"
+    ),
     metric: list[str] = typer.Option([], help="only these metrics (repeatable)"),
     csv: Path = typer.Option(None, help="also write the table as CSV"),
 ) -> None:
@@ -103,7 +105,8 @@ def summary(
     from corract.sweep_summary import sweep_summary
     from pipeline import flows
 
-    table = sweep_summary(flows.sweep_runs(".", sweep_id, source), over=over)
+    runs = flows.sweep_runs(".", sweep_id, source)
+    table = sweep_summary(runs, over=tuple(over)) if over else sweep_summary(runs)
     if metric:
         table = table[table["metric"].isin(metric)]
     if csv is not None:

@@ -46,7 +46,7 @@ def fifty(policy: str) -> pd.DataFrame:
 
 def main() -> None:
     base = {name: _recipe._eval(LATCH / f"{d}-standard") for name, d in STEPS3448.items()}
-    new = {f"{p}-2000": fifty(p) for p in ("act", "corract")}
+    new = {f"{p}-2000": fifty(p) for p in ("act", "corract", "dp")}
     _recipe.report(base, new)
 
 

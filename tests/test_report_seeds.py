@@ -1,0 +1,100 @@
+"""The report across training seeds (corract/report/seeds.py): which sweep manifests count, the
+per-seed rates, and C1 decided by the spread across seeds where a seeds sweep covers a pair."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from corract.report.claims import INCONCLUSIVE, NOT_REPRODUCED, REPRODUCES, c1
+from corract.report.load import ReportInputError
+from corract.report.seeds import SeedRates, load_seed_sweeps, welch_difference
+
+
+def _point(seed, rates: dict[str, float], status="ran", scenario="standard", **extra) -> dict:
+    metrics = {
+        f"results/eval/{p}-{scenario}/metrics.json": {
+            "policy": p, "scenario": scenario, "success_rate": r, "episodes": 20
+        }
+        for p, r in rates.items()
+    }  # fmt: skip
+    metrics["models/dp.json"] = {"policy": "dp", "val_loss": 0.1}  # no success_rate: not a row
+    overrides = {"eval.policies": sorted(rates), "train.seed": seed, **extra}
+    return {"status": status, "overrides": overrides, "metrics": metrics}
+
+
+def _manifest(root: Path, sweep_id: str, points: list[dict], swept=("train.seed",), **kw) -> None:
+    body = {"sweep_id": sweep_id, "profile": "cpu", "swept": list(swept), "points": points, **kw}
+    (root / f"{sweep_id}.json").write_text(json.dumps(body))
+
+
+def test_seed_rates_come_from_the_seeds_sweeps_only(tmp_path: Path) -> None:
+    _manifest(
+        tmp_path,
+        "seeds-standard-1",
+        [
+            _point(None, {"act": 0.65, "corract": 0.70}),
+            _point(1, {"act": 0.60, "corract": 0.75}),
+            _point(2, {"act": 0.70, "corract": 0.90}),
+            _point(3, {"act": 0.0, "corract": 0.0}, status="failed"),  # no row
+        ],
+        written="2026-12-22T14:00:00",
+    )
+    # an older sweep sharing the null point with other numbers: the newest manifest wins
+    _manifest(tmp_path, "seeds-0", [_point(None, {"act": 0.1})], written="2026-01-01T00:00:00")
+    _manifest(tmp_path, "gap-1", [_point(None, {"corract": 0.2})], swept=("data.pair_gap",))
+    _manifest(tmp_path, "seeds-long", [_point(1, {"act": 0.9}, **{"train.max_steps": 9000})])
+    _manifest(tmp_path, "seeds-paper", [_point(1, {"act": 0.9})], profile="paper")
+    seeds, notes = load_seed_sweeps(tmp_path, "cpu")
+    assert sorted(seeds) == [("act", "standard"), ("corract", "standard")]
+    act, ours = seeds[("act", "standard")], seeds[("corract", "standard")]
+    assert act.seeds == ("1", "2", "null") and act.rates == (0.60, 0.70, 0.65)
+    assert ours.rates == (0.75, 0.90, 0.70) and ours.sweeps == ("seeds-standard-1",)
+    assert math.isclose(act.mean, 0.65) and math.isclose(act.std, 0.05)
+    lo, hi = act.ci  # t(0.975, 2) = 4.303
+    assert math.isclose(hi - lo, 2 * 4.303 * 0.05 / math.sqrt(3), rel_tol=1e-9)
+    left_out = " ".join(notes)
+    assert "seeds-long" in left_out and "train.max_steps" in left_out
+    assert "seeds-paper" in left_out and "gap-1" not in left_out  # not a seeds sweep: silent
+
+
+def test_no_sweeps_folder_is_no_seeds_and_a_bad_manifest_is_named(tmp_path: Path) -> None:
+    assert load_seed_sweeps(tmp_path / "none", "cpu") == ({}, [])
+    (tmp_path / "seeds-x.json").write_text("{not json")
+    with pytest.raises(ReportInputError, match=r"seeds-x\.json: not valid JSON"):
+        load_seed_sweeps(tmp_path, "cpu")
+
+
+def _rates(policy: str, *rates: float) -> SeedRates:
+    n = len(rates)
+    return SeedRates(policy, "standard", tuple(map(str, range(n))), rates, (20,) * n, ("s",))
+
+
+def test_welch_difference_of_seed_means() -> None:
+    a, b = _rates("corract", 0.8, 0.85, 0.9), _rates("act", 0.5, 0.6, 0.55)
+    d, lo, hi = welch_difference(a, b)
+    assert math.isclose(d - lo, hi - d)
+    se = math.sqrt(0.05**2 / 3 + 0.05**2 / 3)  # equal spreads: df = 4, t = 2.776
+    assert math.isclose(d, 0.3) and math.isclose(hi - d, 2.776 * se, rel_tol=1e-9)
+    assert math.isnan(welch_difference(a, _rates("act", 0.5))[1])  # one seed: no interval
+    assert math.isnan(welch_difference(_rates("x", 0.5, 0.5), _rates("y", 0.4, 0.4))[1])
+
+
+def test_c1_uses_the_spread_across_seeds_where_a_sweep_covers_the_pair() -> None:
+    """No single-run evaluations at all: the parts come from the seeds alone, and the pairs the
+    sweep lacks (dp, other scenarios) stay missing."""
+    seeds = {("corract", "standard"): _rates("corract", 0.8, 0.85, 0.9)}
+    seeds[("act", "standard")] = _rates("act", 0.5, 0.6, 0.55)
+    v = c1({}, seeds)
+    (part,) = v.parts
+    assert part.label == "standard: corract > act (across seeds)" and part.status == REPRODUCES
+    assert v.status == INCONCLUSIVE and "dp on standard" in v.missing
+    seeds[("act", "standard")] = _rates("act", 0.75, 0.95, 0.85)  # overlapping spread
+    assert c1({}, seeds).parts[0].status == INCONCLUSIVE
+    seeds[("corract", "standard")] = _rates("corract", 0.3, 0.35, 0.4)  # far below act's
+    assert c1({}, seeds).parts[0].status == NOT_REPRODUCED
+    seeds[("act", "standard")] = _rates("act", 0.5)  # one seed of act: no seed comparison
+    assert c1({}, seeds).parts == [] and "act on standard" in c1({}, seeds).missing

@@ -285,6 +285,7 @@ stages:
       - corract/sweep.py
       - corract/sweep_summary.py
       - pipeline/flows.py
+      - pipeline/manifest.py
       - pipeline/evaluate_flow.py
     params:
       - profile
@@ -328,6 +329,7 @@ stages:
       - pipeline/commands/__init__.py
       - pipeline/commands/report.py
       - pipeline/flows.py
+      - pipeline/manifest.py
       - pipeline/tracking.py
     params:
       - profile

@@ -7,20 +7,13 @@ running `dvc exp run --temp --allow-missing -n <name>-<key> -S profile=P -S key=
 [targets]` (`point_command`) in the project, with the sweep's id and the point in the environment
 (CORRACT_SWEEP_ID, CORRACT_SWEEP_POINT: the stages' MLflow runs tag themselves with
 `pipeline.tracking.sweep_tags`) and MLFLOW_TRACKING_URI set to the project's store (a `--temp`
-copy would otherwise track into itself). A point whose experiment already exists on the current
-baseline commit is skipped. A point of the sweep's manifest whose fingerprint is unchanged
-(`point_fingerprint`: its composed params, the files its stages and those upstream depend on,
-their dvc.lock entries) is kept from the manifest: a commit of results, a fresh clone or
-another machine does not rerun it. Any other point runs, its unchanged stages restored from
-DVC's run cache.
-When the points are done the flow reads every point's metrics (`dvc exp show --json`; only the
-files its stages wrote, `corract.sweep.point_metrics`), logs one
-MLflow run per point (`sweep-<exp>`: tags corract.sweep_id / corract.sweep_point / kind
-sweep-point, the overrides as params, the metrics as `<file>/<name>`; not twice for one sweep and
-point), and writes the manifest `results/sweeps/<sweep id>.json` (points, experiments, metrics)
-that `corract sweep summary ID` and the report (corract/report/seeds.py) read; each point's DVC
-output goes to `results/sweep-logs/<sweep id>/<exp>.log` (not under results/sweeps, which the
-report stage depends on and git keeps: logs are neither).
+copy would otherwise track into itself). A point whose experiment exists on the current
+baseline commit is skipped; one the sweep's manifest holds with an unchanged fingerprint is kept
+(pipeline/manifest.py); any other runs, its unchanged stages restored from DVC's run cache.
+Then the flow reads every point's metrics (`dvc exp show --json`; only the files its stages
+wrote, `corract.sweep.point_metrics`), logs one MLflow run per point (`sweep-<exp>`, kind
+sweep-point, the overrides as params; not twice for one sweep and point) and writes the manifest.
+Each point's DVC output goes to `results/sweep-logs/<sweep id>/<exp>.log`.
 
 Task runners (`task_runner`): threads (default) or processes on this machine, `workers` points
 at a time; a Dask cluster (prefect-dask): a scheduler's address, or without one a LocalCluster of
@@ -66,10 +59,17 @@ from corract.sweep import (
     load_grid,
     point_metrics,
 )
+from pipeline.manifest import (  # noqa: F401  (MANIFEST_DIR, manifest_path: this module's API too)
+    MANIFEST_DIR,
+    kept_points,
+    manifest_path,
+    point_fingerprint,
+    stage_closure,
+    write_manifest,
+)
 
 SWEEP_ID_ENV = "CORRACT_SWEEP_ID"
 SWEEP_POINT_ENV = "CORRACT_SWEEP_POINT"
-MANIFEST_DIR = Path("results") / "sweeps"
 LOG_DIR = Path("results") / "sweep-logs"
 LOCK_RETRIES = 5  # `dvc exp run` starts that found DVC's repository lock held by another point
 
@@ -148,68 +148,6 @@ def project_tracking_uri(project: str | os.PathLike) -> str:
     db = Path(((raw.get("paths") or {}).get("mlflow_db")) or "mlflow.db")
     db = db if db.is_absolute() else Path(project).resolve() / db
     return f"sqlite:///{db}"
-
-
-def manifest_path(project: str | os.PathLike, sweep_id: str) -> Path:
-    return Path(project) / MANIFEST_DIR / f"{sweep_id}.json"
-
-
-def stage_closure(
-    project: str | os.PathLike, targets: Sequence[str]
-) -> tuple[list[str], dict[str, Any]]:
-    """The target stages and every stage upstream of them (all stages without targets): the
-    paths they depend on, and their entries of the project's dvc.lock."""
-    import yaml
-    from dvc.repo import Repo
-
-    with Repo(str(project)) as repo:
-        stages = (
-            {st for t in targets for st in repo.stage.collect(t, with_deps=True)}
-            if targets
-            else set(repo.index.stages)
-        )
-        paths = sorted({str(d.def_path) for st in stages for d in st.deps} | {"dvc.yaml"})
-        names = {st.addressing for st in stages}
-    lock_file = Path(project) / "dvc.lock"
-    lock = (yaml.safe_load(lock_file.read_text()) or {}) if lock_file.is_file() else {}
-    entries = {n: e for n, e in (lock.get("stages") or {}).items() if n in names}
-    return paths, entries
-
-
-def point_fingerprint(
-    project: str | os.PathLike, params: Any, paths: Sequence[str], lock: dict[str, Any]
-) -> str:
-    """What a point's results are made of, as one hash: its params (as `dvc exp run -S` composes
-    them), the bytes of every file under `paths` that a `--temp` copy would hold (git's tracked
-    and untracked-but-not-ignored files: code, dvc.yaml), and the dvc.lock entries of its stages
-    (the committed data and models a restored stage stands on). Independent of commits, so a
-    manifest's point stays valid across commits, clones and machines while these are unchanged.
-    """
-    import hashlib
-
-    listed = _git(project, "ls-files", "-co", "--exclude-standard", "--", *paths)
-    h = hashlib.sha256(json.dumps([params, lock], sort_keys=True, default=str).encode())
-    for name in sorted(set(listed.splitlines())):
-        f = Path(project) / name
-        if f.is_file():
-            h.update(f"{name}\0".encode() + hashlib.sha256(f.read_bytes()).digest())
-    return h.hexdigest()[:16]
-
-
-def kept_points(project: str | os.PathLike, sweep_id: str) -> dict[str, dict[str, Any]]:
-    """The points of the sweep's manifest (results/sweeps/<id>.json) that finished, by key."""
-    path = manifest_path(project, sweep_id)
-    if not path.is_file():
-        return {}
-    try:
-        points = json.loads(path.read_text()).get("points") or []
-    except json.JSONDecodeError as err:
-        raise RuntimeError(f"{path}: not valid JSON ({err}); move it away to rerun") from None
-    return {
-        p["key"]: p
-        for p in points
-        if p.get("status") in ("ran", "skipped", "kept") and p.get("fingerprint")
-    }
 
 
 # ---------------------------------------------------------------------------- one point
@@ -401,28 +339,6 @@ def log_point_runs(uri: str, sweep: Sweep, points: list[dict[str, Any]]) -> list
         client.set_terminated(run.info.run_id)
         ids.append(run.info.run_id)
     return ids
-
-
-def write_manifest(project: str | os.PathLike, sweep: Sweep, points: list[dict[str, Any]]) -> Path:
-    """results/sweeps/<sweep id>.json, atomically."""
-    from corract.data.atomic import atomic_file
-
-    path = manifest_path(project, sweep.sweep_id)
-    body = {
-        "sweep_id": sweep.sweep_id,
-        "name": sweep.name,
-        "description": sweep.description,
-        "grid": sweep.source,
-        "profile": sweep.profile,
-        "targets": list(sweep.targets),
-        "swept": list(sweep.swept),
-        "written": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "points": points,
-    }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_file(path) as tmp:
-        tmp.write_text(json.dumps(body, indent=2, default=str) + "\n")
-    return path
 
 
 # ------------------------------------------------------------------------------- the sweep

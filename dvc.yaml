@@ -168,13 +168,12 @@ stages:
       - eval.seed_offset
     outs:
       - models/${item.policy}.ckpt
-      # Lightning's last.ckpt, to resume a killed run: persist keeps it across `dvc repro` (DVC
-      # does not delete it before the stage runs); not cached (a checkpoint with optimizer
-      # state per run would fill the cache). The run resumes only from a checkpoint made with
-      # the same configuration (corract/train.py).
-      - models/${item.policy}.lightning:
-          persist: true
-          cache: false
+      # Lightning's last.ckpt (models/<policy>.lightning/, to resume a killed run) is no output:
+      # DVC leaves an undeclared file alone, so it survives `dvc repro` as `persist` would, and a
+      # persisted output would turn DVC's run cache off for this stage (dvc.stage.cache), so
+      # every sweep point retrained its policies even where a point with the same training had
+      # run. The run resumes only from a checkpoint made with the same configuration
+      # (corract/resume.py).
     metrics:
       - models/${item.policy}.json:
           cache: false

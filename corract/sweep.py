@@ -54,6 +54,10 @@ RUNNERS = ("threads", "processes", "dask", "ray")
 TAG_SWEEP = "corract.sweep_id"
 TAG_POINT = "corract.sweep_point"
 TAG_KEY_PREFIX = "corract.sweep."
+SEED_KEYS = ("seed", "train.seed")  # what a seeds sweep varies; summaries aggregate over them
+# overrides that choose what a point runs, not how it trains or evaluates: a metrics file's own
+# `policy` and `scenario` already say which of them it belongs to
+CHOOSERS = ("eval.policies", "eval.scenarios")
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
 _KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
 

@@ -12,7 +12,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from corract.sweep import TAG_KEY_PREFIX, TAG_POINT, TAG_SWEEP
+from corract.sweep import CHOOSERS, SEED_KEYS, TAG_KEY_PREFIX, TAG_POINT, TAG_SWEEP
 
 # t quantiles (0.975) for 1..30 degrees of freedom; above, a Cornish-Fisher expansion
 _T975 = (
@@ -39,15 +39,17 @@ def _column(df: Any, name: str) -> str | None:
     return None
 
 
-def sweep_summary(runs_df: Any, over: str | tuple[str, ...] = ("seed", "train.seed")) -> Any:
+def sweep_summary(runs_df: Any, over: str | tuple[str, ...] = SEED_KEYS) -> Any:
     """Mean, std and a 95% interval of every metric across `over` (the seed keys), per group.
 
     `runs_df` has one row per run, in the layout of `mlflow.search_runs`: metrics as
     `metrics.<name>`, the policy and scenario as `policy`/`scenario` (or `tags.`/`params.` of
     those names), each swept key as `tags.corract.sweep.<key>` (a JSON value, as
     `pipeline.tracking.sweep_tags` writes it). Groups: policy, scenario and every swept key that
-    varies, but `over`. Returns one row per group and metric: the group's columns (swept keys by
-    their dotted names), `metric`, `n` (runs), `mean`, `std` (ddof 1), `ci95_low`, `ci95_high`
+    varies, but `over` and the choosers (`eval.policies`, `eval.scenarios`: a grid that splits
+    its points by policy groups them by the metrics' own `policy` already). Returns one row per
+    group and metric: the group's columns (swept keys by their dotted names), `metric`, `n`
+    (runs), `mean`, `std` (ddof 1), `ci95_low`, `ci95_high`
     (mean -+ t(0.975, n-1) std / sqrt(n); NaN for a single run).
     """
     import numpy as np
@@ -65,7 +67,7 @@ def sweep_summary(runs_df: Any, over: str | tuple[str, ...] = ("seed", "train.se
     for col in swept:
         key = col.removeprefix("tags." + TAG_KEY_PREFIX)
         labels = df[col].map(_json_label)
-        if key in overs or labels.nunique(dropna=False) <= 1:  # the seeds, or a fixed override
+        if key in overs or key in CHOOSERS or labels.nunique(dropna=False) <= 1:
             continue
         df[key] = labels
         group.append(key)

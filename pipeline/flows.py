@@ -10,9 +10,11 @@ running `dvc exp run --temp --allow-missing -n <name>-<key> -S profile=P -S key=
 copy would otherwise track into itself). A point whose experiment exists on the current
 baseline commit is skipped; one the sweep's manifest holds with an unchanged fingerprint is kept
 (pipeline/manifest.py); any other runs, its unchanged stages restored from DVC's run cache.
-Then the flow reads every point's metrics (`dvc exp show --json`; only the files its stages
-wrote, `corract.sweep.point_metrics`), logs one MLflow run per point (`sweep-<exp>`, kind
-sweep-point, the overrides as params; not twice for one sweep and point) and writes the manifest.
+As each point ends, the flow reads its metrics (`dvc exp show --json`; only the files its
+stages wrote, `corract.sweep.point_metrics`) and rewrites the manifest with every point ended so
+far, so a sweep stopped midway keeps its finished points; at the end it logs one MLflow run per
+point (`sweep-<exp>`, kind sweep-point, the overrides as params; not twice for one sweep and
+point).
 Each point's DVC output goes to `results/sweep-logs/<sweep id>/<exp>.log`.
 
 Task runners (`task_runner`): threads (default) or processes on this machine, `workers` points
@@ -46,6 +48,7 @@ from typing import Any
 
 from prefect import flow, get_run_logger, task
 from prefect.cache_policies import NO_CACHE
+from prefect.futures import as_completed
 
 import pipeline  # noqa: F401  (telemetry defaults, PREFECT_HOME)
 from corract.schema import ConfigError
@@ -57,12 +60,14 @@ from corract.sweep import (
     Sweep,
     dvc_params,
     load_grid,
-    point_metrics,
 )
 from pipeline.manifest import (  # noqa: F401  (MANIFEST_DIR, manifest_path: this module's API too)
     MANIFEST_DIR,
+    dvc_command,
+    exp_metrics,
     kept_points,
     manifest_path,
+    point_entry,
     point_fingerprint,
     stage_closure,
     write_manifest,
@@ -112,11 +117,6 @@ def task_runner(spec: RunnerSpec) -> Any:
 
 
 # ------------------------------------------------------------------------ git, dvc, mlflow
-def dvc_command() -> list[str]:
-    """`dvc` of this interpreter's environment (whatever is first on PATH)."""
-    return [sys.executable, "-m", "dvc"]
-
-
 def _git(project: str | os.PathLike, *args: str) -> str:
     out = subprocess.run(["git", *args], cwd=project, capture_output=True, text=True, check=False)
     if out.returncode != 0:
@@ -172,8 +172,8 @@ def point_command(
 ) -> list[str]:
     """The `dvc exp run` command line of one point.
 
-    --allow-missing: a stage whose only change is a missing output that is not cached (train's
-    persisted last.ckpt, which a --temp copy never has) is skipped, not rerun, so a point whose
+    --allow-missing: a stage whose only change is a missing output (a --temp copy holds git's
+    files, not the data and models that dvc.lock names) is skipped, not rerun, so a point whose
     params equal the workspace's (sweeps/seeds.yaml's train.seed null) is restored, not retrained.
     """
     cmd = [*(dvc or dvc_command()), "exp", "run", "--temp", "--allow-missing"]
@@ -249,32 +249,6 @@ def point_task(
     out = run_point(point, sweep_id, profile, targets, project, dvc, tracking, threads=threads)
     logger.info("point %d %s: %s (%.1f s)", point.index, out["exp_name"], out["status"],
                 out["seconds"])  # fmt: skip
-    return out
-
-
-def exp_metrics(project: str | os.PathLike, dvc: Sequence[str] | None = None) -> dict[str, Any]:
-    """{experiment name: {metrics file: its data}} of the baseline's experiments."""
-    proc = subprocess.run(
-        [*(dvc or dvc_command()), "exp", "show", "--json"],
-        cwd=project,
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    if proc.returncode != 0:
-        raise RuntimeError(f"dvc exp show --json in {project}: {proc.stderr.strip()[-2000:]}")
-    out: dict[str, Any] = {}
-    for base in json.loads(proc.stdout or "[]"):
-        for exp in base.get("experiments") or []:
-            for rev in exp.get("revs") or []:
-                name = rev.get("name") or exp.get("name")
-                data = rev.get("data") or {}
-                metrics = {
-                    file: entry.get("data")
-                    for file, entry in (data.get("metrics") or {}).items()
-                    if isinstance(entry, dict) and "data" in entry
-                }
-                out[name] = {"rev": rev.get("rev"), "metrics": metrics}
     return out
 
 
@@ -386,31 +360,21 @@ def sweep(
         for p in s.points
         if p.key not in kept
     }
-    outcomes, errors = [], []
-    for p in s.points:
-        if p.key in kept:
-            outcomes.append(kept[p.key])
-            continue
+    # the manifest is rewritten as each point ends, so a sweep stopped midway (Ctrl-C, the end of
+    # a sitting) keeps the points it finished for the next run's `kept`
+    done, errors = dict(kept), []
+    keys = {id(f): k for k, f in futures.items()}
+    for future in as_completed(list(futures.values())):
+        p = next(q for q in s.points if q.key == keys[id(future)])
         try:
-            outcomes.append(futures[p.key].result())
+            out = future.result()
         except Exception as err:
             errors.append(str(err))
-            outcomes.append(
-                {"index": p.index, "key": p.key, "exp_name": p.exp_name, "status": "failed",
-                 "error": str(err)[-4000:]}
-            )  # fmt: skip
-    shown = exp_metrics(project, dvc) if futures else {}
-    points = []
-    for p, out in zip(s.points, outcomes, strict=True):
-        if out["status"] == "kept":
-            points.append(out)
-            continue
-        found = shown.get(p.exp_name) or {}
-        points.append(
-            {**out, "overrides": p.overrides, "baseline": base,
-             "fingerprint": fingerprints[p.key] if out["status"] != "failed" else None,
-             "metrics": point_metrics(found.get("metrics") or {}, p.overrides)}
-        )  # fmt: skip
+            out = {"index": p.index, "key": p.key, "exp_name": p.exp_name, "status": "failed",
+                   "error": str(err)[-4000:]}  # fmt: skip
+        done[p.key] = point_entry(project, p, out, base, fingerprints[p.key], dvc)
+        write_manifest(project, s, [done[q.key] for q in s.points if q.key in done])
+    points = [done[p.key] for p in s.points]
     log_point_runs(uri, s, points)
     path = write_manifest(project, s, points)
     ran = sum(p["status"] == "ran" for p in points)

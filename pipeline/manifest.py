@@ -1,5 +1,5 @@
-"""A sweep's record: its manifest `results/sweeps/<sweep id>.json` (pipeline/flows.py writes it
-when the points are done; `corract sweep summary` and the report read it) and the fingerprints
+"""A sweep's record: its manifest `results/sweeps/<sweep id>.json` (pipeline/flows.py rewrites it
+as each point ends; `corract sweep summary` and the report read it) and the fingerprints
 that let a rerun keep a finished point from it instead of running it again.
 
 A manifest is tracked by git, so its points outlive DVC's experiment refs (which belong to one
@@ -12,12 +12,13 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from corract.sweep import Sweep
+from corract.sweep import Point, Sweep, point_metrics
 
 MANIFEST_DIR = Path("results") / "sweeps"
 
@@ -110,3 +111,57 @@ def write_manifest(project: str | os.PathLike, sweep: Sweep, points: list[dict[s
     with atomic_file(path) as tmp:
         tmp.write_text(json.dumps(body, indent=2, default=str) + "\n")
     return path
+
+
+def dvc_command() -> list[str]:
+    """`dvc` of this interpreter's environment (not whatever is first on PATH)."""
+    return [sys.executable, "-m", "dvc"]
+
+
+def exp_metrics(project: str | os.PathLike, dvc: Sequence[str] | None = None) -> dict[str, Any]:
+    """{experiment name: {metrics file: its data}} of the baseline's experiments."""
+    proc = subprocess.run(
+        [*(dvc or dvc_command()), "exp", "show", "--json"],
+        cwd=project,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"dvc exp show --json in {project}: {proc.stderr.strip()[-2000:]}")
+    out: dict[str, Any] = {}
+    for base in json.loads(proc.stdout or "[]"):
+        for exp in base.get("experiments") or []:
+            for rev in exp.get("revs") or []:
+                name = rev.get("name") or exp.get("name")
+                data = rev.get("data") or {}
+                metrics = {
+                    file: entry.get("data")
+                    for file, entry in (data.get("metrics") or {}).items()
+                    if isinstance(entry, dict) and "data" in entry
+                }
+                out[name] = {"rev": rev.get("rev"), "metrics": metrics}
+    return out
+
+
+def point_entry(
+    project: str | os.PathLike,
+    point: Point,
+    outcome: dict[str, Any],
+    baseline: str,
+    fingerprint: str,
+    dvc: Sequence[str] | None = None,
+) -> dict[str, Any]:
+    """A point's record in the manifest once it has ended: `outcome` (run_point's, or a failure)
+    with its overrides, baseline commit, fingerprint (none for a failure: it must run again) and
+    the metrics files its stages wrote (`corract.sweep.point_metrics`). A kept point's record
+    is the manifest's own."""
+    if outcome["status"] == "kept":
+        return outcome
+    metrics: dict[str, Any] = {}
+    if outcome["status"] != "failed":
+        found = exp_metrics(project, dvc).get(point.exp_name) or {}
+        metrics = point_metrics(found.get("metrics") or {}, point.overrides)
+    failed = outcome["status"] == "failed"
+    return {**outcome, "overrides": point.overrides, "baseline": baseline,
+            "fingerprint": None if failed else fingerprint, "metrics": metrics}  # fmt: skip

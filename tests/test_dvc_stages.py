@@ -258,3 +258,19 @@ def test_uncached_outputs_that_stages_read_travel_with_git() -> None:
         ["git", "check-ignore", "--no-index", *uncached], cwd=ROOT, capture_output=True, text=True
     ).stdout.split()
     assert not ignored, f"uncached outputs read by stages but ignored by git: {ignored}"
+
+
+def test_no_stage_output_turns_the_run_cache_off() -> None:
+    """DVC's run cache never saves a stage with a `persist` output (dvc.stage.cache._can_hash), so
+    such a train stage retrained in every sweep point whose experiment was gone, even where a
+    point with the very same training had run (stop 41). tests/test_sweep_flow.py shows the
+    restore on a toy project; this holds the real stages to it."""
+    from dvc.repo import Repo
+
+    with Repo(str(ROOT)) as repo:
+        stages = list(repo.index.stages)
+        persisted = sorted(f"{st.addressing}: {o.def_path}" for st in stages for o in st.outs
+                           if o.persist)  # fmt: skip
+        trains = [st for st in stages if st.addressing.startswith("train@")]
+    assert trains, "no train stage: the check has nothing to check"
+    assert not persisted, f"persisted outputs (no run cache for their stages): {persisted}"

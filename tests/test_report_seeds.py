@@ -61,6 +61,32 @@ def test_seed_rates_come_from_the_seeds_sweeps_only(tmp_path: Path) -> None:
     assert "seeds-paper" in left_out and "gap-1" not in left_out  # not a seeds sweep: silent
 
 
+def test_a_seeds_sweep_split_by_policy_counts_with_its_kept_points(tmp_path: Path) -> None:
+    """sweeps/seeds.yaml: one policy per point (eval.policies swept beside train.seed); a point
+    kept from an earlier run counts, one not yet ended does not; sweeping another key beside the
+    seed is another recipe, left out with a note."""
+    swept = ("eval.policies", "train.seed")
+    _manifest(
+        tmp_path,
+        "seeds-1",
+        [
+            _point(None, {"act": 0.65}, status="kept"),
+            _point(1, {"act": 0.80}),
+            _point(None, {"corract": 0.70}),
+            _point(1, {"corract": 0.55}, status="kept"),
+        ],
+        swept=swept,
+    )
+    _manifest(
+        tmp_path, "seeds-gap", [_point(1, {"act": 0.1}, **{"data.pair_gap": 3})],
+        swept=("train.seed", "data.pair_gap"),
+    )  # fmt: skip
+    seeds, notes = load_seed_sweeps(tmp_path, "cpu")
+    assert seeds[("act", "standard")].rates == (0.80, 0.65)  # seeds "1", "null"
+    assert seeds[("corract", "standard")].rates == (0.55, 0.70)
+    assert len(notes) == 1 and "seeds-gap" in notes[0] and "data.pair_gap" in notes[0]
+
+
 def test_no_sweeps_folder_is_no_seeds_and_a_bad_manifest_is_named(tmp_path: Path) -> None:
     assert load_seed_sweeps(tmp_path / "none", "cpu") == ({}, [])
     (tmp_path / "seeds-x.json").write_text("{not json")

@@ -34,15 +34,23 @@ def test_builtin_grids_validate_against_the_repository_params() -> None:
     ]
     assert smoke.points[0].set_args("smoke") == ["-S", "profile=smoke", "-S", "seed=0"]
     seeds = load_grid("seeds", REPO, check_points=False)
-    assert seeds.profile == "cpu" and len(seeds.points) == 3
-    assert seeds.targets == ("evaluate",)  # policies: only the evaluations and what they need
-    assert seeds.points[0].overrides == {
-        "eval.policies": ["act", "corract", "dp"],
-        "train.seed": None,
-    }
+    assert seeds.profile == "cpu" and len(seeds.points) == 9
+    assert seeds.targets == ("evaluate",)  # only the evaluations and what they need
+    # one policy per point, the seed varying fastest: a sitting ends act's points first
+    assert [p.overrides for p in seeds.points[:4]] == [
+        {"eval.policies": ["act"], "train.seed": None},
+        {"eval.policies": ["act"], "train.seed": 1},
+        {"eval.policies": ["act"], "train.seed": 2},
+        {"eval.policies": ["corract"], "train.seed": None},
+    ]
     gap = load_grid(REPO / "sweeps" / "gap.yaml", REPO, check_points=False)
     assert [p.overrides["data.pair_gap"] for p in gap.points] == [1, 3, 5]
     assert gap.points[0].overrides["eval.policies"] == ["corract"]
+    gap_std = load_grid("gap-standard", REPO, check_points=False)
+    assert [p.overrides for p in gap_std.points] == [
+        {"eval.policies": ["corract"], "eval.scenarios": ["standard"], "data.pair_gap": g}
+        for g in (1, 3, 5)
+    ]
     part = load_grid("seeds-standard", REPO, check_points=False)
     assert [p.overrides for p in part.points] == [
         {"eval.policies": ["act", "corract"], "eval.scenarios": ["standard"], "train.seed": s}
@@ -112,7 +120,7 @@ def test_overrides_reach_params_as_dvc_writes_them() -> None:
     point = load_grid("seeds", REPO, check_points=False).points[1]
     mapping = dvc_params(REPO, point.set_args("cpu")[1::2])
     assert mapping["train"]["seed"] == 1 and mapping["profile"] == "cpu"
-    assert mapping["eval"]["policies"] == ["act", "corract", "dp"]
+    assert mapping["eval"]["policies"] == ["act"]
 
 
 # ---------------------------------------------------------------------------- bad grids

@@ -35,7 +35,7 @@ metrics = {"policy": "toy", "scenario": "flat", "score": score, "seed": p["seed"
            "omp_threads": int(os.environ.get("OMP_NUM_THREADS", "0"))}
 json.dump(metrics, open("metrics.json", "w"))
 open("toy.model", "w").write(repr(score))  # as train's policy file: cached, read downstream
-os.makedirs("toy.lightning", exist_ok=True)  # as train's last.ckpt: persisted, not cached
+os.makedirs("toy.lightning", exist_ok=True)  # as train's last.ckpt: beside the outputs, no output
 open("toy.lightning/last.ckpt", "w").write(repr(score))
 import mlflow
 from pipeline.tracking import sweep_tags
@@ -74,7 +74,7 @@ def make_project(root: Path, stage_params: str = "[seed, data]") -> Path:
         "stages:\n  toy:\n"
         f"    cmd: {sys.executable} toy.py\n"
         f"    deps: [toy.py]\n    params: {stage_params}\n"
-        "    outs: [toy.model, toy.lightning: {persist: true, cache: false}]\n"
+        "    outs: [toy.model]\n"
         "    metrics: [metrics.json: {cache: false}]\n"
         # as evaluate: reads the cached output of the stage before
         "  judge:\n"
@@ -287,6 +287,66 @@ def test_a_point_at_the_pipelines_own_params_is_restored_not_rerun(tmp_path: Pat
     agg = run_sweep(grid, project)
     assert [p["metrics"]["judge.json"]["judged"] for p in agg["points"]] == [workspace]
     assert not (_mlflow_runs(project, agg["sweep_id"])["tags.kind"] == "toy").any()
+
+
+def test_a_training_another_point_ran_is_restored_from_the_run_cache(tmp_path: Path) -> None:
+    """A point whose first stage (as train) has the params of a point that ran before, in
+    another sweep, restores it from DVC's run cache and runs only what differs downstream (as
+    evaluating sweeps/seeds.yaml's trained seeds on more scenarios): it needs the train stages to
+    have no `persist` output, which turns the run cache off."""
+    from pipeline.flows import run_sweep
+
+    project = make_project(tmp_path / "project")
+    first = run_sweep(SMOKE, project)  # seeds 0 and 1: the toy stage ran twice
+    grid = tmp_path / "judge.yaml"
+    grid.write_text(
+        "name: judge\nprofile: smoke\nfixed: {inference.agg_k: 0.02}\ngrid:\n  seed: [1]\n"
+    )
+    again = run_sweep(grid, project)
+    assert [p["status"] for p in again["points"]] == ["ran"]
+    assert not (_mlflow_runs(project, again["sweep_id"])["tags.kind"] == "toy").any()
+    seed1 = next(p for p in first["points"] if p["overrides"]["seed"] == 1)
+    assert _scores(again) == {again["points"][0]["exp_name"]: _scores(first)[seed1["exp_name"]]}
+    assert (
+        again["points"][0]["metrics"]["judge.json"]["judged"] == _scores(first)[seed1["exp_name"]]
+    )
+
+
+def test_the_manifest_keeps_each_point_as_it_ends(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The manifest is rewritten as each point ends: a sweep stopped while a point still runs
+    (the end of a sitting) has recorded the points that ended, with their fingerprints."""
+    import json
+    import time
+
+    import pipeline.flows as flows
+
+    project = make_project(tmp_path / "project")
+    s = load_grid(SMOKE, project)
+    manifest = flows.manifest_path(project, s.sweep_id)
+    seen: list[list[dict]] = []
+
+    def fake_run_point(point, *args, **kwargs):
+        out = {"index": point.index, "key": point.key, "exp_name": point.exp_name,
+               "status": "ran", "rev": None, "seconds": 0.0}  # fmt: skip
+        if point.index == 1:  # still running: wait for the first point's record
+            for _ in range(300):
+                if manifest.is_file():
+                    seen.append(json.loads(manifest.read_text())["points"])
+                    break
+                time.sleep(0.1)
+            raise RuntimeError("stopped")
+        return out
+
+    monkeypatch.setattr(flows, "run_point", fake_run_point)
+    with pytest.raises(RuntimeError, match="1 of 2 point"):
+        flows.run_sweep(SMOKE, project, RunnerSpec("threads", workers=2))
+    assert [[p["index"] for p in points] for points in seen] == [[0]]  # before point 1 ended
+    assert seen[0][0]["status"] == "ran" and seen[0][0]["fingerprint"]
+    final = json.loads(manifest.read_text())["points"]
+    assert [(p["index"], p["status"]) for p in final] == [(0, "ran"), (1, "failed")]
+    assert final[1]["fingerprint"] is None  # a failed point runs again
 
 
 def test_cli_lists_and_summarises(local: tuple[Path, dict], monkeypatch: pytest.MonkeyPatch):

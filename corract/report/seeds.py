@@ -2,11 +2,13 @@
 
 A seeds sweep (`corract sweep seeds`, `seeds-standard`; pipeline/flows.py) writes
 `results/sweeps/<sweep id>.json`: every point's overrides and the metrics files its stages wrote.
-A manifest counts here when it sweeps a seed key (`train.seed` or `seed`) and nothing else, at
-the report's profile, with no fixed override but `eval.policies` / `eval.scenarios` (which choose
-what runs, not how it trains): its points then differ from the pipeline's training in the seed
-alone. Every other manifest is left out with a note saying why. One (policy, scenario, seed) seen
-in several manifests (the null point every seeds grid shares) is taken from the newest.
+A manifest counts here when it sweeps a seed key (`train.seed` or `seed`) and nothing else but
+`eval.policies` / `eval.scenarios` (which choose what runs, not how it trains: sweeps/seeds.yaml
+splits its points by policy), at the report's profile, with no other fixed override: its points
+then differ from the pipeline's training in the seed alone. Its points count once they ended
+(ran, skipped or kept), so a sweep stopped midway gives the seeds it finished. Every other
+manifest is left out with a note saying why. One (policy, scenario, seed) seen in several
+manifests (the null point every seeds grid shares) is taken from the newest.
 
 The spread across seeds is the uncertainty one training run cannot show: C1 compares two
 policies by the Welch 95% interval of the difference of their mean per-seed strict success
@@ -24,9 +26,7 @@ import numpy as np
 
 from corract.report.load import ReportInputError
 from corract.report.stats import t95
-
-SEED_KEYS = ("train.seed", "seed")
-CHOOSERS = ("eval.policies", "eval.scenarios")  # fixed overrides that pick what runs
+from corract.sweep import CHOOSERS, SEED_KEYS
 
 
 @dataclass(frozen=True)
@@ -92,8 +92,9 @@ def load_seed_sweeps(sweeps_dir: str | Path | None, profile: str) -> tuple[SeedR
             continue  # not a seeds sweep (the gap sweep): nothing about seeds to say
         sweep_id = str(m.get("sweep_id") or path.stem)
         why = None
-        if len(swept) > 1:
-            why = f"it sweeps {swept}, not a seed alone"
+        others = [k for k in swept if k not in CHOOSERS and k != seed_keys[0]]
+        if others:
+            why = f"it sweeps {others} besides {seed_keys[0]}"
         elif m.get("profile") != profile:
             why = f"profile {m.get('profile')!r}, the report's is {profile!r}"
         else:
@@ -109,7 +110,7 @@ def load_seed_sweeps(sweeps_dir: str | Path | None, profile: str) -> tuple[SeedR
             notes.append(f"{path}: seeds sweep {sweep_id} left out: {why}")
             continue
         for point in m["points"]:
-            if point.get("status") not in ("ran", "skipped"):
+            if point.get("status") not in ("ran", "skipped", "kept"):
                 continue
             seed = json.dumps((point.get("overrides") or {}).get(seed_keys[0]))
             for data in (point.get("metrics") or {}).values():

@@ -387,6 +387,9 @@ def test_a_seeds_sweep_decides_c1_and_enters_the_report(tmp_path, model, smoke):
     assert s["across_seeds"]["act/standard"]["seeds"] == 3
     text = (out / "REPORT.md").read_text()
     assert "## Across training seeds" in text and "null: 85% (20)" in text
+    # the manifest has no per-seed MASD or jerk: C2 stays with the pipeline's runs
+    c2 = next(c for c in json.loads((out / "claims.json").read_text()) if c["claim"] == "C2")
+    assert c2["parts"] and not any("across seeds" in p["label"] for p in c2["parts"])
 
 
 # ---------------------------------------------------------------------- figures, MLflow

@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from corract.report.claims import INCONCLUSIVE, NOT_REPRODUCED, REPRODUCES, c1
+from corract.report.claims import INCONCLUSIVE, NOT_REPRODUCED, REPRODUCES, c1, c2, c3, c4, c5
 from corract.report.load import ReportInputError
-from corract.report.seeds import SeedRates, load_seed_sweeps, welch_difference
+from corract.report.paper import MAIN_SCENARIOS
+from corract.report.seeds import SEED_METRICS, SeedRates, load_seed_sweeps, welch, welch_difference
 
 
 def _point(seed, rates: dict[str, float], status="ran", scenario="standard", **extra) -> dict:
@@ -94,9 +95,10 @@ def test_no_sweeps_folder_is_no_seeds_and_a_bad_manifest_is_named(tmp_path: Path
         load_seed_sweeps(tmp_path, "cpu")
 
 
-def _rates(policy: str, *rates: float) -> SeedRates:
+def _rates(policy: str, *rates: float, scenario="standard", **values) -> SeedRates:
     n = len(rates)
-    return SeedRates(policy, "standard", tuple(map(str, range(n))), rates, (20,) * n, ("s",))
+    return SeedRates(policy, scenario, tuple(map(str, range(n))), rates, (20,) * n, ("s",),
+                     {k: tuple(v) for k, v in values.items()})  # fmt: skip
 
 
 def test_welch_difference_of_seed_means() -> None:
@@ -124,3 +126,48 @@ def test_c1_uses_the_spread_across_seeds_where_a_sweep_covers_the_pair() -> None
     assert c1({}, seeds).parts[0].status == NOT_REPRODUCED
     seeds[("act", "standard")] = _rates("act", 0.5)  # one seed of act: no seed comparison
     assert c1({}, seeds).parts == [] and "act on standard" in c1({}, seeds).missing
+
+
+def test_the_metrics_files_per_seed_values_are_kept(tmp_path: Path) -> None:
+    point = _point(1, {"corract": 0.7})
+    data = point["metrics"]["results/eval/corract-standard/metrics.json"]
+    data.update(mean_masd_all_joints=0.04, mean_divergence_ee=0.005)  # no jerk in this file
+    _manifest(tmp_path, "seeds-v", [point, _point(2, {"corract": 0.6})])
+    (r,) = load_seed_sweeps(tmp_path, "cpu")[0].values()
+    assert set(r.values) == set(SEED_METRICS) and r.values["mean_masd_all_joints"][0] == 0.04
+    assert math.isnan(r.values["mean_rms_jerk_all_joints"][0])
+    assert math.isnan(welch(r.values["mean_rms_jerk_all_joints"], (0.1, 0.2))[1])  # missing
+
+
+def test_c2_to_c5_use_the_seeds_where_a_sweep_covers_them() -> None:
+    """MASD and jerk (C2), the pooled cluster divergence (C3), Monte Carlo success (C4) and the
+    grayscale region (C5) are judged by their per-seed values wherever corract and act have 2 or
+    more seeds; a factor applies to DP's 'far below'."""
+    low, high = (0.02, 0.025, 0.03), (0.08, 0.09, 0.1)
+    seeds = {}
+    for s in MAIN_SCENARIOS:
+        for policy, v in (("corract", low), ("act", high)):
+            seeds[(policy, s)] = _rates(policy, 0.5, 0.6, 0.7, scenario=s,
+                                        mean_masd_all_joints=v, mean_rms_jerk_all_joints=v,
+                                        mean_divergence_ee=v)  # fmt: skip
+    v2 = c2({}, seeds)
+    assert len(v2.parts) == 10 and {p.status for p in v2.parts} == {REPRODUCES}
+    assert v2.status == INCONCLUSIVE and "dp on standard" in v2.missing  # no dp seeds, no runs
+    seeds[("dp", "standard")] = _rates("dp", 0.0, 0.0, mean_masd_all_joints=(0.02, 0.021),
+                                       mean_rms_jerk_all_joints=(0.02, 0.021))  # fmt: skip
+    far = [p for p in c2({}, seeds).parts if p.label.startswith("standard: MASD corract < dp")]
+    assert far[0].status == NOT_REPRODUCED  # about corract's: not 2x, not 'far below'
+    v3 = c3({}, seeds)
+    assert [p.label for p in v3.parts] == ["pooled: corract tighter (across seeds)"]
+    assert v3.status == REPRODUCES
+    del seeds[("act", "target_maneuver")]  # a main scenario without act's seeds: the runs decide
+    assert c3({}, seeds).parts == []
+    seeds[("corract", "monte_carlo")] = _rates("corract", 0.04, 0.08, 0.0, scenario="monte_carlo")
+    (part,) = c4({}, seeds).parts
+    assert part.label == "monte_carlo (across seeds)" and part.status == NOT_REPRODUCED
+    seeds[("corract", "monte_carlo")] = _rates("corract", 0.7, 0.95, 0.8, scenario="monte_carlo")
+    assert c4({}, seeds).parts[0].status == INCONCLUSIVE
+    seeds[("corract", "grayscale")] = _rates("corract", 0.8, 0.85, 0.9, scenario="grayscale")
+    seeds[("act", "grayscale")] = _rates("act", 0.2, 0.25, 0.3, scenario="grayscale")
+    (part,) = c5({}, seeds).parts
+    assert part.label == "grayscale: corract > act (across seeds)" and part.status == REPRODUCES

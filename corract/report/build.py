@@ -26,7 +26,7 @@ from corract.report.claims import (
 )
 from corract.report.curves import load_curves
 from corract.report.load import ReportInputError, load_eval_dir
-from corract.report.seeds import load_seed_sweeps
+from corract.report.seeds import load_seed_sweeps, spread
 from corract.report.tables import (
     headline,
     oscillation_markdown,
@@ -155,7 +155,14 @@ def build_report(
         "claims_not_reproduced": sum(v.status == NOT_REPRODUCED for v in ctx["claims"]),
         "competence": {p.label: f"{p.status}: {p.detail}" for p in ctx["competence"]},
         "across_seeds": {
-            f"{p}/{sc}": {"seeds": r.n, "mean": r.mean, "std": r.std, "ci95": list(r.ci)}
+            f"{p}/{sc}": {
+                "seeds": r.n,
+                "mean": r.mean,
+                "std": r.std,
+                "ci95": list(r.ci),
+                "per_seed": dict(zip(r.seeds, r.rates, strict=True)),
+                **{m: spread(v)[0] for m, v in r.values.items()},
+            }
             for (p, sc), r in seeds.items()
         },
     }

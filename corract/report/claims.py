@@ -18,7 +18,7 @@ import numpy as np
 
 from corract.report.load import EvalRun
 from corract.report.paper import MAIN_SCENARIOS, paper_relaxed, paper_success, policy_order
-from corract.report.seeds import SeedRates, SeedRuns, welch_difference
+from corract.report.seeds import SeedRates, SeedRuns, spread, welch, welch_difference
 from corract.report.stats import Mean, Rate, mean_interval, newcombe_difference, ratio_interval
 from corract.report.tables import joint_mean, rate
 
@@ -152,6 +152,17 @@ def _need(runs: Runs, pairs: list[tuple[str, str]], v: Verdict) -> bool:
 
 
 # ---------------------------------------------------------------------- C1 .. C6
+def _seed_part(label: str, detail: str, lo: float, hi: float) -> Part:
+    """A comparison across seeds decided by its difference's interval [lo, hi] (NaN: none)."""
+    if not math.isfinite(lo):
+        return Part(label, INCONCLUSIVE, detail, "no spread across seeds to bound the difference")
+    if lo > 0:
+        return Part(label, REPRODUCES, detail)
+    if hi < 0:
+        return Part(label, NOT_REPRODUCED, detail)
+    return Part(label, INCONCLUSIVE, detail, "difference's interval across seeds includes 0")
+
+
 def compare_seeds(label: str, a: SeedRates, b: SeedRates) -> Part:
     """Part 'a's mean strict success across its training seeds is higher than b's' (Welch)."""
     d, lo, hi = welch_difference(a, b)
@@ -161,13 +172,41 @@ def compare_seeds(label: str, a: SeedRates, b: SeedRates) -> Part:
         f"{', '.join(f'{100 * r:.0f}' for r in a.rates)} vs "
         f"{', '.join(f'{100 * r:.0f}' for r in b.rates)}%)"
     )
-    if not math.isfinite(lo):
-        return Part(label, INCONCLUSIVE, detail, "no spread across seeds to bound the difference")
-    if lo > 0:
-        return Part(label, REPRODUCES, detail)
-    if hi < 0:
-        return Part(label, NOT_REPRODUCED, detail)
-    return Part(label, INCONCLUSIVE, detail, "difference's interval across seeds includes 0")
+    return _seed_part(label, detail, lo, hi)
+
+
+def compare_seed_values(
+    label: str,
+    high: tuple[float, ...],
+    low: tuple[float, ...],
+    factor: float = 1.0,
+    names: tuple[str, str] = ("", ""),
+) -> Part:
+    """Part 'low's mean across seeds is below high's (by `factor`)': Welch's 95% interval of
+    mean(high) - factor * mean(low) above 0."""
+    d, lo, hi = welch(high, low, factor)
+    per = "; ".join(
+        f"{n} {', '.join(f'{x:.3g}' for x in xs)}" for n, xs in zip(names, (high, low), strict=True)
+    )
+    times = f"{factor:g} x " if factor != 1.0 else ""
+    detail = (
+        f"mean {names[0]} - {times}{names[1]}: {d:+.3g} [{lo:+.3g}, {hi:+.3g}] (per seed: {per})"
+    )
+    return _seed_part(label, detail, lo, hi)
+
+
+def _seed_pair(
+    seeds: SeedRuns | None, a: tuple[str, str], b: tuple[str, str], *metrics: str
+) -> tuple | None:
+    """Both (policy, scenario) with at least 2 training seeds and every seed's `metrics` (keys
+    of SeedRates.values; none: the success rate): their SeedRates, else None."""
+    pair = [(seeds or {}).get(a), (seeds or {}).get(b)]
+    if any(r is None or r.n < 2 for r in pair):
+        return None
+    for r in pair:
+        if not all(np.isfinite(r.values.get(m, [math.nan])).all() for m in metrics):
+            return None  # a manifest without these values: the pipeline's run decides
+    return tuple(pair)
 
 
 def c1(runs: Runs, seeds: SeedRuns | None = None) -> Verdict:
@@ -194,16 +233,30 @@ def c1(runs: Runs, seeds: SeedRuns | None = None) -> Verdict:
     return combine(v)
 
 
-def c2(runs: Runs) -> Verdict:
+def c2(runs: Runs, seeds: SeedRuns | None = None) -> Verdict:
     v = Verdict(
         "C2",
         "corract's MASD and RMS jerk are below ACT's and far below DP's",
         f"per scenario, per-episode MASD and RMS jerk (mean over the six joints); ratio of the "
         f"baseline's mean to corract's, 95% delta-method interval: above 1 for ACT, above "
-        f"x{FAR_FACTOR:g} for DP ('far below')",
+        f"x{FAR_FACTOR:g} for DP ('far below'); where a seeds sweep trained both with at least 2 "
+        f"seeds, the Welch 95% interval of mean(baseline) - factor x mean(corract) over the "
+        f"per-seed means above 0 instead",
     )
     for s in MAIN_SCENARIOS:
         for other, factor in (("act", 1.0), ("dp", FAR_FACTOR)):
+            keys = ("mean_masd_all_joints", "mean_rms_jerk_all_joints")
+            pair = _seed_pair(seeds, ("corract", s), (other, s), *keys)
+            if pair is not None:
+                for metric, name in (("masd", "MASD"), ("rms_jerk", "jerk")):
+                    key = f"mean_{metric}_all_joints"
+                    v.parts.append(
+                        compare_seed_values(
+                            f"{s}: {name} corract < {other} (across seeds)",
+                            pair[1].values[key], pair[0].values[key], factor, (other, "corract"),
+                        )
+                    )  # fmt: skip
+                continue
             if not _need(runs, [("corract", s), (other, s)], v):
                 continue
             for metric, name in (("masd", "MASD"), ("rms_jerk", "jerk")):
@@ -217,14 +270,29 @@ def c2(runs: Runs) -> Verdict:
     return combine(v)
 
 
-def c3(runs: Runs) -> Verdict:
+def c3(runs: Runs, seeds: SeedRuns | None = None) -> Verdict:
     v = Verdict(
         "C3",
         "corract's trajectory clusters are tighter than ACT's",
         "cluster divergence in end-effector space (m; mean distance of every predicted point from "
         "the mean prediction for its step, time-averaged; per episode), pooled over the main "
-        "scenarios both policies ran; ratio ACT / corract, 95% interval above 1",
+        "scenarios both policies ran; ratio ACT / corract, 95% interval above 1; where a seeds "
+        "sweep trained both with at least 2 seeds on every main scenario, each seed's mean over "
+        "those scenarios, Welch 95% interval of ACT - corract above 0 instead",
     )
+    pairs = [
+        _seed_pair(seeds, ("act", s), ("corract", s), "mean_divergence_ee") for s in MAIN_SCENARIOS
+    ]
+    if all(p is not None for p in pairs):
+        per_seed = {
+            i: tuple(np.mean([p[i].values["mean_divergence_ee"] for p in pairs], axis=0))
+            for i in (0, 1)
+        }  # scenarios' equal episode counts: the mean of their means is the pooled mean
+        v.parts = [
+            compare_seed_values("pooled: corract tighter (across seeds)", per_seed[0],
+                                per_seed[1], names=("act", "corract"))
+        ]  # fmt: skip
+        return combine(v)
     pooled: dict[str, list[np.ndarray]] = {"act": [], "corract": []}
     for s in MAIN_SCENARIOS:
         if not _need(runs, [("corract", s), ("act", s)], v):
@@ -256,7 +324,7 @@ def _grid_cells(run: EvalRun, threshold: float = 0.5) -> tuple[int, int]:
     return int((by_cell >= threshold).sum()), len(by_cell)
 
 
-def c4(runs: Runs) -> Verdict:
+def c4(runs: Runs, seeds: SeedRuns | None = None) -> Verdict:
     v = Verdict(
         "C4",
         "Monte Carlo: corract succeeds with high probability from nearly all arm starts",
@@ -264,6 +332,15 @@ def c4(runs: Runs) -> Verdict:
         f"weighted by its episodes); reproduces when the 95% Wilson interval lies above "
         f"{HIGH_SUCCESS:.0%}, does not when it lies below",
     )
+    ours = (seeds or {}).get(("corract", "monte_carlo"))
+    if ours is not None and ours.n >= 2:
+        _, _, lo, hi = spread(ours.rates)
+        per = ", ".join(f"{100 * r:.0f}" for r in ours.rates)
+        detail = f"{ours.text()} (per seed: {per}%) vs {HIGH_SUCCESS:.0%}"
+        status = REPRODUCES if lo >= HIGH_SUCCESS else NOT_REPRODUCED if hi < HIGH_SUCCESS else ""
+        why = "" if status else f"interval across seeds includes {HIGH_SUCCESS:.0%}"
+        v.parts.append(Part("monte_carlo (across seeds)", status or INCONCLUSIVE, detail, why))
+        return combine(v)
     if not _need(runs, [("corract", "monte_carlo")], v):
         return combine(v)
     run = runs[("corract", "monte_carlo")]
@@ -287,7 +364,7 @@ def c4(runs: Runs) -> Verdict:
     return combine(v)
 
 
-def c5(runs: Runs) -> Verdict:
+def c5(runs: Runs, seeds: SeedRuns | None = None) -> Verdict:
     v = Verdict(
         "C5",
         "grayscale: corract keeps a larger successful region than ACT",
@@ -295,6 +372,10 @@ def c5(runs: Runs) -> Verdict:
         "(with equal episodes per cell: the strict success rate over the grid); corract vs ACT "
         "by Newcombe's 95% interval of the difference",
     )
+    pair = _seed_pair(seeds, ("corract", "grayscale"), ("act", "grayscale"))
+    if pair is not None:
+        v.parts.append(compare_seeds("grayscale: corract > act (across seeds)", *pair))
+        return combine(v)
     if not _need(runs, [("corract", "grayscale"), ("act", "grayscale")], v):
         return combine(v)
     for p in ("corract", "act"):
@@ -371,8 +452,10 @@ CLAIMS = (c1, c2, c3, c4, c5, c6)
 
 
 def evaluate_claims(runs: Runs, seeds: SeedRuns | None = None) -> list[Verdict]:
-    """C1-C6; C1 across training seeds where `seeds` (corract.report.seeds) covers a pair."""
-    return [c1(runs, seeds), *(f(runs) for f in CLAIMS[1:])]
+    """C1-C6; C1-C5 across training seeds where `seeds` (corract.report.seeds) covers them (C6
+    is DP's alone and stays with the pipeline's run)."""
+    return [c1(runs, seeds), c2(runs, seeds), c3(runs, seeds), c4(runs, seeds), c5(runs, seeds),
+            c6(runs)]  # fmt: skip
 
 
 # ---------------------------------------------------------------------- competence

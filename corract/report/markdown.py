@@ -10,6 +10,7 @@ import numpy as np
 from corract.report import claims as claims_mod
 from corract.report.curves import Curves
 from corract.report.load import EvalRun
+from corract.report.seeds import SEED_METRICS
 from corract.report.tables import md_table, ordered_keys
 
 Runs = dict[tuple[str, str], EvalRun]
@@ -105,6 +106,12 @@ def claims_section(verdicts: list[claims_mod.Verdict]) -> str:
     return "\n".join(lines)
 
 
+def _seed_mean(values: tuple[float, ...] | None) -> str:
+    if not values or not np.isfinite(values).all():
+        return "-"
+    return f"{float(np.mean(values)):.3g}"
+
+
 def seeds_section(seeds: dict) -> list[str]:
     """Strict success per training seed (corract.report.seeds), when a seeds sweep has run."""
     if not seeds:
@@ -116,8 +123,9 @@ def seeds_section(seeds: dict) -> list[str]:
         per_seed = ", ".join(f"{s}: {100 * x:.0f}% ({n})" for s, x, n in triples)
         spread = f"{100 * r.std:.1f}" if r.n > 1 else "-"
         ci = f"[{100 * lo:.1f}, {100 * hi:.1f}]" if r.n > 1 else "-"
+        means = [_seed_mean(r.values.get(m)) for m in SEED_METRICS]
         rows.append(
-            [scenario, policy, str(r.n), per_seed, f"{100 * r.mean:.1f}", spread, ci,
+            [scenario, policy, str(r.n), per_seed, f"{100 * r.mean:.1f}", spread, ci, *means,
              ", ".join(r.sweeps)]
         )  # fmt: skip
     return [
@@ -125,11 +133,25 @@ def seeds_section(seeds: dict) -> list[str]:
         "",
         "Strict success (%) of each training seed (`train.seed`; null is the profile's own, the "
         "pipeline's models) with its episode count, from the seeds sweeps' manifests "
-        "(`results/sweeps/`); mean, std and 95% t interval across the seeds. C1 compares these "
-        "where both policies have 2 or more seeds.",
+        "(`results/sweeps/`); mean, std and 95% t interval across the seeds; the mean across "
+        "seeds of each seed's mean MASD and RMS jerk (over the six joints, rad/s^2 and rad/s^3) "
+        "and end-effector cluster divergence (m). C1-C5 compare these where corract and the "
+        "baseline have 2 or more seeds.",
         "",
         md_table(
-            ["scenario", "policy", "seeds", "per seed", "mean", "std", "95% interval", "sweep"],
+            [
+                "scenario",
+                "policy",
+                "seeds",
+                "per seed",
+                "mean",
+                "std",
+                "95% interval",
+                "MASD",
+                "jerk",
+                "divergence",
+                "sweep",
+            ],
             rows,
         ),
     ]
@@ -238,9 +260,12 @@ def render(ctx: dict[str, Any]) -> str:
         f"- C4: 'high success' is a Monte Carlo success rate above {claims_mod.HIGH_SUCCESS:.0%}; "
         f"C6: 'rather than' is more than {claims_mod.MOSTLY:.0%} of DP's relaxed successes failing "
         "on MASD.",
-        "- Across training seeds (C1, where a seeds sweep has run): Welch's 95% interval of the "
-        "difference of mean per-seed success; it carries the training's spread, which one run's "
-        "episodes cannot show.",
+        "- Across training seeds (C1-C5, where a seeds sweep gave corract and the baseline 2 or "
+        "more seeds): Welch's 95% interval of the difference of the per-seed values' means "
+        "(success; MASD and jerk, DP's scaled by the 'far below' factor; divergence pooled over "
+        "the main scenarios); C4: the t interval of corract's mean per-seed Monte Carlo success. "
+        "They carry the training's spread, which one run's episodes cannot show; with 3 seeds "
+        "t(0.975, 2) = 4.3 makes them wide.",
         "- A claim over several comparisons needs all of them; one confident contradiction is "
         "enough to say it does not reproduce; missing ones leave it inconclusive.",
         "- Episodes of different policies share seeds (paired), but the intervals treat them as "

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,10 +28,26 @@ from corract.report.load import ReportInputError
 from corract.report.stats import t95
 from corract.sweep import CHOOSERS, SEED_KEYS
 
+# per-seed means beside the success rate (evaluation metrics.json keys): C2's MASD and RMS jerk
+# (over the six joints) and C3's end-effector cluster divergence
+SEED_METRICS = ("mean_masd_all_joints", "mean_rms_jerk_all_joints", "mean_divergence_ee")
+
+
+def spread(values: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """Mean, std (ddof 1) and the 95% t interval of the mean of per-seed values (NaN for the
+    std and interval of one seed)."""
+    n, mean = len(values), float(np.mean(values))
+    if n < 2:
+        return mean, math.nan, math.nan, math.nan
+    std = float(np.std(values, ddof=1))
+    half = t95(n - 1) * std / math.sqrt(n)
+    return mean, std, mean - half, mean + half
+
 
 @dataclass(frozen=True)
 class SeedRates:
-    """One policy on one scenario: its strict success per training seed."""
+    """One policy on one scenario: its strict success per training seed, and the per-seed means
+    of SEED_METRICS in `values` (NaN where a metrics file lacks one)."""
 
     policy: str
     scenario: str
@@ -39,6 +55,7 @@ class SeedRates:
     rates: tuple[float, ...]
     episodes: tuple[int, ...]
     sweeps: tuple[str, ...]
+    values: dict[str, tuple[float, ...]] = field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -46,22 +63,21 @@ class SeedRates:
 
     @property
     def mean(self) -> float:
-        return float(np.mean(self.rates))
+        return spread(self.rates)[0]
 
     @property
     def std(self) -> float:
-        return float(np.std(self.rates, ddof=1)) if self.n > 1 else math.nan
+        return spread(self.rates)[1]
 
     @property
     def ci(self) -> tuple[float, float]:
         """95% t interval of the mean across seeds (NaN for one seed)."""
-        half = t95(self.n - 1) * self.std / math.sqrt(self.n) if self.n > 1 else math.nan
-        return self.mean - half, self.mean + half
+        return spread(self.rates)[2:]
 
     def text(self) -> str:
         lo, hi = self.ci
-        spread = f" [{100 * lo:.1f}, {100 * hi:.1f}]" if self.n > 1 else ""
-        return f"{100 * self.mean:.1f}%{spread} over {self.n} seed(s)"
+        interval = f" [{100 * lo:.1f}, {100 * hi:.1f}]" if self.n > 1 else ""
+        return f"{100 * self.mean:.1f}%{interval} over {self.n} seed(s)"
 
 
 SeedRuns = dict[tuple[str, str], SeedRates]
@@ -83,7 +99,8 @@ def load_seed_sweeps(sweeps_dir: str | Path | None, profile: str) -> tuple[SeedR
     if sweeps_dir is None or not Path(sweeps_dir).is_dir():
         return {}, []
     notes: list[str] = []
-    found: dict[tuple[str, str, str], tuple[str, float, int, str]] = {}  # -> written, rate, n, id
+    # (policy, scenario, seed) -> (written, rate, episodes, sweep id, SEED_METRICS' values)
+    found: dict[tuple[str, str, str], tuple[str, float, int, str, tuple[float, ...]]] = {}
     for path in sorted(Path(sweeps_dir).glob("*.json")):
         m = _manifest(path)
         swept = list(m.get("swept") or [])
@@ -124,10 +141,11 @@ def load_seed_sweeps(sweeps_dir: str | Path | None, profile: str) -> tuple[SeedR
                     float(data["success_rate"]),
                     int(data.get("episodes") or 0),
                     sweep_id,
+                    tuple(_number(data.get(m)) for m in SEED_METRICS),
                 )
                 if key not in found or entry[0] >= found[key][0]:
                     found[key] = entry
-    grouped: dict[tuple[str, str], list[tuple[str, tuple[str, float, int, str]]]] = {}
+    grouped: dict[tuple[str, str], list[tuple[str, tuple]]] = {}
     for (policy, scenario, seed), entry in sorted(found.items()):
         grouped.setdefault((policy, scenario), []).append((seed, entry))
     out = {
@@ -138,23 +156,36 @@ def load_seed_sweeps(sweeps_dir: str | Path | None, profile: str) -> tuple[SeedR
             rates=tuple(e[1] for _, e in items),
             episodes=tuple(e[2] for _, e in items),
             sweeps=tuple(sorted({e[3] for _, e in items})),
+            values={m: tuple(e[4][i] for _, e in items) for i, m in enumerate(SEED_METRICS)},
         )
         for key, items in grouped.items()
     }
     return out, notes
 
 
-def welch_difference(a: SeedRates, b: SeedRates) -> tuple[float, float, float]:
-    """mean(a) - mean(b) and its Welch 95% interval (t at the Welch-Satterthwaite degrees of
-    freedom, rounded down: conservative). NaN bounds when either has fewer than 2 seeds or
-    neither varies across its seeds."""
-    d = a.mean - b.mean
-    if a.n < 2 or b.n < 2:
+def _number(value: object) -> float:
+    return float(value) if isinstance(value, int | float) else math.nan
+
+
+def welch(
+    a: tuple[float, ...], b: tuple[float, ...], factor: float = 1.0
+) -> tuple[float, float, float]:
+    """mean(a) - factor * mean(b) over per-seed values, and its Welch 95% interval (t at the
+    Welch-Satterthwaite degrees of freedom, rounded down: conservative). NaN bounds when either
+    has fewer than 2 seeds, a value is missing, or neither varies across its seeds."""
+    d = float(np.mean(a)) - factor * float(np.mean(b))
+    if len(a) < 2 or len(b) < 2 or not np.isfinite([*a, *b]).all():
         return d, math.nan, math.nan
-    va, vb = a.std**2 / a.n, b.std**2 / b.n
+    va = float(np.var(a, ddof=1)) / len(a)
+    vb = factor**2 * float(np.var(b, ddof=1)) / len(b)
     se = math.sqrt(va + vb)
     if se == 0:
         return d, math.nan, math.nan
-    df = (va + vb) ** 2 / (va**2 / (a.n - 1) + vb**2 / (b.n - 1))
+    df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
     half = t95(max(1, math.floor(df))) * se
     return d, d - half, d + half
+
+
+def welch_difference(a: SeedRates, b: SeedRates) -> tuple[float, float, float]:
+    """mean(a) - mean(b) of per-seed strict success and its Welch 95% interval (`welch`)."""
+    return welch(a.rates, b.rates)

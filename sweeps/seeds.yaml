@@ -10,9 +10,11 @@
 # One policy per point (eval.policies, targets evaluate: only that policy's train and evaluate
 # stages), so the sweep ends point by point and a sitting keeps what it finished: the manifest is
 # rewritten as each point ends, and a training that ended before a stop is restored from DVC's
-# run cache by the next run. On the 2-core fp32 host of stops 39-41, one intra-op thread per
-# point: act 53-55 min and corract 69 min of training, dp about 2.5 h; every scenario is 35-38
-# min of episodes per policy (145 episodes).
+# run cache by the next run. On the 2-core fp32 host of stops 39-42: act 53-55 min and corract
+# 69 min of training at one thread beside another point; dp 42-51 min on both cores, one point
+# at a time (two dp trainings side by side at one thread each ran at half that throughput, stop
+# 42: hence workers 1); every scenario is 35-38 min of episodes for act or corract and about
+# 12 min for dp (its episodes end early), 145 episodes per policy.
 name: seeds
 description: act, corract and dp, 3 training seeds each, one policy per point, cpu profile, every scenario
 profile: cpu
@@ -20,4 +22,4 @@ targets: [evaluate]
 grid:
   eval.policies: [[act], [corract], [dp]]
   train.seed: [null, 1, 2]
-runner: {kind: threads, workers: 2}
+runner: {kind: threads, workers: 1}

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from corract.report.claims import INCONCLUSIVE, NOT_REPRODUCED, REPRODUCES, c1, c2, c3, c4, c5
+from corract.report.claims import INCONCLUSIVE, NOT_REPRODUCED, REPRODUCES, c1, c2, c3, c4, c5, c6
 from corract.report.load import ReportInputError
 from corract.report.paper import MAIN_SCENARIOS
-from corract.report.seeds import SEED_METRICS, SeedRates, load_seed_sweeps, welch, welch_difference
+from corract.report.seeds import SEED_VALUES, SeedRates, load_seed_sweeps, welch, welch_difference
 
 
 def _point(seed, rates: dict[str, float], status="ran", scenario="standard", **extra) -> dict:
@@ -134,7 +134,7 @@ def test_the_metrics_files_per_seed_values_are_kept(tmp_path: Path) -> None:
     data.update(mean_masd_all_joints=0.04, mean_divergence_ee=0.005)  # no jerk in this file
     _manifest(tmp_path, "seeds-v", [point, _point(2, {"corract": 0.6})])
     (r,) = load_seed_sweeps(tmp_path, "cpu")[0].values()
-    assert set(r.values) == set(SEED_METRICS) and r.values["mean_masd_all_joints"][0] == 0.04
+    assert set(r.values) == set(SEED_VALUES) and r.values["mean_masd_all_joints"][0] == 0.04
     assert math.isnan(r.values["mean_rms_jerk_all_joints"][0])
     assert math.isnan(welch(r.values["mean_rms_jerk_all_joints"], (0.1, 0.2))[1])  # missing
 
@@ -171,3 +171,22 @@ def test_c2_to_c5_use_the_seeds_where_a_sweep_covers_them() -> None:
     seeds[("act", "grayscale")] = _rates("act", 0.2, 0.25, 0.3, scenario="grayscale")
     (part,) = c5({}, seeds).parts
     assert part.label == "grayscale: corract > act (across seeds)" and part.status == REPRODUCES
+
+
+def test_c6_pools_dps_episodes_over_its_seeds() -> None:
+    """Counts per seed from its strict and relaxed rates: 3 seeds of 20 episodes with 6, 4 and 8
+    relaxed successes of which 1, 0 and 1 strict: 16 of 18 lost to MASD per scenario (above 50%:
+    reproduces); where a seed lacks its relaxed rate, the pipeline's run decides (here: none)."""
+    relaxed = {"relaxed_success_rate": (0.3, 0.2, 0.4)}
+    seeds = {("dp", s): _rates("dp", 0.05, 0, 0.05, scenario=s, **relaxed) for s in MAIN_SCENARIOS}
+    v = c6({}, seeds)
+    assert v.status == REPRODUCES and len(v.evidence) == len(MAIN_SCENARIOS)
+    assert v.evidence[0] == (
+        "standard (3 seeds): strict 3.3% [0.9, 11.4] (2/60), relaxed 30.0% [19.9, 42.5] (18/60); "
+        "lost to oscillation 16"
+    )
+    assert v.parts[0].detail.startswith("relaxed successes failing on MASD: 88.9%")  # 80 of 90
+    none = {k: _rates("dp", 0, 0, scenario=k[1], relaxed_success_rate=(0, 0)) for k in seeds}
+    assert c6({}, none).parts[0].status == NOT_REPRODUCED  # 0 of 200 relaxed: fails by aim
+    seeds[("dp", "standard")] = _rates("dp", 0.05, 0.0, 0.05)  # no relaxed rates in its files
+    assert "dp on standard" in c6({}, seeds).missing

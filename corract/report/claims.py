@@ -391,29 +391,43 @@ def c5(runs: Runs, seeds: SeedRuns | None = None) -> Verdict:
     return combine(v)
 
 
-def c6(runs: Runs) -> Verdict:
+def _dp_counts(runs: Runs, seeds: SeedRuns, s: str) -> tuple[str, int, int, int] | None:
+    """DP on scenario s: (label, strict, relaxed, episodes), summed over its training seeds where a
+    seeds sweep has 2 or more with relaxed rates, else from the pipeline's run (None: neither)."""
+    r = seeds.get(("dp", s))
+    relaxed = r.values.get("relaxed_success_rate", (math.nan,)) if r is not None else ()
+    if r is not None and r.n >= 2 and np.isfinite(relaxed).all():
+        count = [round(x * e) for x, e in zip(r.rates, r.episodes, strict=True)]
+        loose = [round(x * e) for x, e in zip(relaxed, r.episodes, strict=True)]
+        return f"{s} ({r.n} seeds)", sum(count), sum(loose), sum(r.episodes)
+    if ("dp", s) not in runs:
+        return None
+    e = runs[("dp", s)].episodes
+    return s, int(e["success"].sum()), int(e["relaxed_success"].sum()), len(e)
+
+
+def c6(runs: Runs, seeds: SeedRuns | None = None) -> Verdict:
     v = Verdict(
         "C6",
         "DP fails by oscillation rather than by aim (relaxed vs strict success)",
-        f"pooled over DP's main scenarios: of the episodes DP grasps and stops the target in "
-        f"(relaxed success), the share that fails the MASD criterion (strict failure); "
-        f"reproduces when its 95% Wilson interval lies above {MOSTLY:.0%}",
+        f"pooled over DP's main scenarios (and its training seeds where a seeds sweep has 2 or "
+        f"more): of the episodes DP grasps and stops the target in (relaxed success), the share "
+        f"that fails the MASD criterion (strict failure); reproduces when its 95% Wilson interval "
+        f"lies above {MOSTLY:.0%}",
     )
-    present = [s for s in MAIN_SCENARIOS if ("dp", s) in runs]
+    counts = {s: _dp_counts(runs, seeds or {}, s) for s in MAIN_SCENARIOS}
+    present = [s for s, c in counts.items() if c is not None]
     v.missing += [f"dp on {s}" for s in MAIN_SCENARIOS if s not in present]
     if not present:
         return combine(v)
     relaxed = osc = n = 0
     for s in present:
-        e = runs[("dp", s)].episodes
-        k_r, k_o = (
-            int(e["relaxed_success"].sum()),
-            int((e["relaxed_success"] & ~e["success"]).sum()),
-        )
-        relaxed, osc, n = relaxed + k_r, osc + k_o, n + len(e)
+        label, k_s, k_r, k_n = counts[s]
+        k_o = k_r - k_s  # strict success implies relaxed (sim/task.py): the rest failed MASD
+        relaxed, osc, n = relaxed + k_r, osc + k_o, n + k_n
         v.evidence.append(
-            f"{s}: strict {Rate(int(e['success'].sum()), len(e)).text()}, relaxed "
-            f"{Rate(k_r, len(e)).text()}; lost to oscillation {k_o}"
+            f"{label}: strict {Rate(k_s, k_n).text()}, relaxed {Rate(k_r, k_n).text()}; "
+            f"lost to oscillation {k_o}"
         )
     r_relaxed = Rate(relaxed, n)
     if relaxed == 0:
@@ -452,10 +466,8 @@ CLAIMS = (c1, c2, c3, c4, c5, c6)
 
 
 def evaluate_claims(runs: Runs, seeds: SeedRuns | None = None) -> list[Verdict]:
-    """C1-C6; C1-C5 across training seeds where `seeds` (corract.report.seeds) covers them (C6
-    is DP's alone and stays with the pipeline's run)."""
-    return [c1(runs, seeds), c2(runs, seeds), c3(runs, seeds), c4(runs, seeds), c5(runs, seeds),
-            c6(runs)]  # fmt: skip
+    """C1-C6, each across training seeds where `seeds` (corract.report.seeds) covers it."""
+    return [claim(runs, seeds) for claim in CLAIMS]
 
 
 # ---------------------------------------------------------------------- competence

@@ -31,6 +31,8 @@ from corract.sweep import CHOOSERS, SEED_KEYS
 # per-seed means beside the success rate (evaluation metrics.json keys): C2's MASD and RMS jerk
 # (over the six joints) and C3's end-effector cluster divergence
 SEED_METRICS = ("mean_masd_all_joints", "mean_rms_jerk_all_joints", "mean_divergence_ee")
+# kept beside them: C6's relaxed success (grasped and stopped, MASD aside) per seed
+SEED_VALUES = (*SEED_METRICS, "relaxed_success_rate")
 
 
 def spread(values: tuple[float, ...]) -> tuple[float, float, float, float]:
@@ -46,8 +48,8 @@ def spread(values: tuple[float, ...]) -> tuple[float, float, float, float]:
 
 @dataclass(frozen=True)
 class SeedRates:
-    """One policy on one scenario: its strict success per training seed, and the per-seed means
-    of SEED_METRICS in `values` (NaN where a metrics file lacks one)."""
+    """One policy on one scenario: its strict success per training seed, and the per-seed values
+    of SEED_VALUES in `values` (NaN where a metrics file lacks one)."""
 
     policy: str
     scenario: str
@@ -99,7 +101,7 @@ def load_seed_sweeps(sweeps_dir: str | Path | None, profile: str) -> tuple[SeedR
     if sweeps_dir is None or not Path(sweeps_dir).is_dir():
         return {}, []
     notes: list[str] = []
-    # (policy, scenario, seed) -> (written, rate, episodes, sweep id, SEED_METRICS' values)
+    # (policy, scenario, seed) -> (written, rate, episodes, sweep id, SEED_VALUES' values)
     found: dict[tuple[str, str, str], tuple[str, float, int, str, tuple[float, ...]]] = {}
     for path in sorted(Path(sweeps_dir).glob("*.json")):
         m = _manifest(path)
@@ -141,7 +143,7 @@ def load_seed_sweeps(sweeps_dir: str | Path | None, profile: str) -> tuple[SeedR
                     float(data["success_rate"]),
                     int(data.get("episodes") or 0),
                     sweep_id,
-                    tuple(_number(data.get(m)) for m in SEED_METRICS),
+                    tuple(_number(data.get(m)) for m in SEED_VALUES),
                 )
                 if key not in found or entry[0] >= found[key][0]:
                     found[key] = entry
@@ -156,7 +158,7 @@ def load_seed_sweeps(sweeps_dir: str | Path | None, profile: str) -> tuple[SeedR
             rates=tuple(e[1] for _, e in items),
             episodes=tuple(e[2] for _, e in items),
             sweeps=tuple(sorted({e[3] for _, e in items})),
-            values={m: tuple(e[4][i] for _, e in items) for i, m in enumerate(SEED_METRICS)},
+            values={m: tuple(e[4][i] for _, e in items) for i, m in enumerate(SEED_VALUES)},
         )
         for key, items in grouped.items()
     }

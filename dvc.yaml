@@ -280,11 +280,10 @@ stages:
       - pipeline/commands/__init__.py
       - pipeline/commands/eval.py
       - pipeline/tracking.py
-      # --runner dask|processes|ray (episodes as Prefect tasks)
-      - corract/sweep.py
-      - corract/sweep_summary.py
-      - pipeline/flows.py
-      - pipeline/manifest.py
+      # --runner dask|processes|ray (episodes as Prefect tasks); not the sweep flow's modules,
+      # so editing a sweep reruns no evaluation
+      - corract/runner.py
+      - pipeline/task_runners.py
       - pipeline/evaluate_flow.py
     params:
       - profile
@@ -329,6 +328,7 @@ stages:
       - pipeline/commands/report.py
       - pipeline/flows.py
       - pipeline/manifest.py
+      - pipeline/task_runners.py
       - pipeline/tracking.py
     params:
       - profile

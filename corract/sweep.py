@@ -10,7 +10,7 @@ Pure logic, no Prefect and no `dvc exp run` (pipeline/flows.py runs the points).
     targets: []                 # optional: the stages to run (default: all, or evaluate, above)
     fixed: {train.epochs: 5}    # overrides of every point
     grid: {data.pair_gap: [1, 3, 5]}   # the cartesian product, the last key varying fastest
-    runner: {kind: threads, workers: 1, address: null}   # pipeline.flows.task_runner
+    runner: {kind: threads, workers: 1, address: null}   # corract.runner.RunnerSpec
 
 Every key of `fixed` and `grid` is a dotted key of params.yaml as DVC would compose it for the
 profile (`dvc_params`): it must exist there, and every value must have that value's type (an
@@ -46,10 +46,10 @@ from typing import Any
 
 import yaml
 
+from corract.runner import RunnerSpec
 from corract.schema import ConfigError
 
 SWEEP_DIR = "sweeps"  # the built-in grids
-RUNNERS = ("threads", "processes", "dask", "ray")
 # MLflow tag names (pipeline.tracking.sweep_tags writes them from the environment)
 TAG_SWEEP = "corract.sweep_id"
 TAG_POINT = "corract.sweep_point"
@@ -85,37 +85,6 @@ def _grid_model() -> type:
         runner: Runner = Field(default_factory=Runner)
 
     return GridFile
-
-
-@dataclasses.dataclass(frozen=True)
-class RunnerSpec:
-    """Which Prefect task runner runs the points (pipeline.flows.task_runner)."""
-
-    kind: str = "threads"  # threads | processes | dask | ray
-    workers: int = 1  # concurrent points (threads, processes, a local Dask cluster's workers)
-    address: str | None = None  # a Dask scheduler (tcp://host:8786) or a Ray cluster (ray://...)
-
-    def __post_init__(self) -> None:
-        if self.kind not in RUNNERS:
-            raise ConfigError(f"runner.kind: expected one of {RUNNERS}, got {self.kind!r}")
-        if self.workers < 1:
-            raise ConfigError(f"runner.workers: expected at least 1, got {self.workers}")
-        if self.address is not None and self.kind not in ("dask", "ray"):
-            raise ConfigError(f"runner.address: only for dask or ray, not {self.kind!r}")
-
-    def point_threads(self, cpus: int | None = None) -> int | None:
-        """Intra-op threads (OMP_NUM_THREADS) for each point when points share this machine.
-
-        `workers` points at a time on `cpus` cores (default: this machine's) get cpus // workers
-        threads each (at least 1), so concurrent trainings do not oversubscribe the cores. Measured
-        (stop 28, 2 cores): two corract trainings at 1 thread each ran at 27.1 and 27.3 samples/s,
-        54.4 together, against 36.8 for one training on both cores. None, leaving torch's default,
-        for one worker at a time or a remote cluster (its machines have their own cores).
-        """
-        local = self.kind in ("threads", "processes") or (self.kind == "dask" and not self.address)
-        if not local or self.workers == 1:
-            return None
-        return max(1, (cpus or os.cpu_count() or 1) // self.workers)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,5 +1,5 @@
 """Prefect flow `evaluate_episodes`: one evaluation's episodes fanned out as tasks, over any task
-runner of `pipeline.flows.task_runner` (processes, a Dask cluster, Ray), the same rows as
+runner of `pipeline.task_runners.task_runner` (processes, a Dask cluster, Ray), the same rows as
 `corract.evaluate.evaluate` in one process (`corract eval --runner ...`).
 """
 
@@ -11,9 +11,9 @@ from typing import Any
 from prefect import flow, task
 from prefect.cache_policies import NO_CACHE
 
+from corract.runner import RunnerSpec
 from corract.schema import ConfigError
-from corract.sweep import RunnerSpec
-from pipeline.flows import task_runner
+from pipeline.task_runners import task_runner
 
 
 def episode_shards(spec: Any, size: int) -> list[tuple[int, Any]]:

@@ -1,5 +1,5 @@
-"""Prefect flow `sweep` (a grid of DVC experiments) and the task runners every flow uses
-(`evaluate_episodes`, one evaluation's episodes fanned out as tasks, is pipeline/evaluate_flow.py).
+"""Prefect flow `sweep`: a grid of DVC experiments (`evaluate_episodes`, one evaluation's
+episodes fanned out as tasks, is pipeline/evaluate_flow.py).
 
 Sweep (`corract sweep GRID`): the grid file is validated first (`corract.sweep.load_grid`: a bad
 grid is an error before any server starts or anything runs). Each point is then one Prefect task
@@ -17,9 +17,10 @@ point (`sweep-<exp>`, kind sweep-point, the overrides as params; not twice for o
 point).
 Each point's DVC output goes to `results/sweep-logs/<sweep id>/<exp>.log`.
 
-Task runners (`task_runner`): threads (default) or processes on this machine, `workers` points
-at a time; a Dask cluster (prefect-dask): a scheduler's address, or without one a LocalCluster of
-`workers` processes on 127.0.0.1; Ray (prefect-ray, not installed here): a cluster's address.
+Task runners (pipeline/task_runners.py): threads (default) or processes on this machine,
+`workers` points at a time; a Dask cluster (prefect-dask): a scheduler's address, or without one a
+LocalCluster of `workers` processes on 127.0.0.1; Ray (prefect-ray, not installed here): a
+cluster's address.
 Every worker of a remote cluster needs the project checked out at the same path (a shared file
 system) with dvc on its PATH: a point runs `dvc exp run` in `project` wherever its task lands.
 Points that share this machine get cores // workers intra-op threads each (OMP_NUM_THREADS,
@@ -51,12 +52,11 @@ from prefect.cache_policies import NO_CACHE
 from prefect.futures import as_completed
 
 import pipeline  # noqa: F401  (telemetry defaults, PREFECT_HOME)
-from corract.schema import ConfigError
+from corract.runner import RunnerSpec
 from corract.sweep import (
     TAG_POINT,
     TAG_SWEEP,
     Point,
-    RunnerSpec,
     Sweep,
     dvc_params,
     load_grid,
@@ -72,48 +72,12 @@ from pipeline.manifest import (  # noqa: F401  (MANIFEST_DIR, manifest_path: thi
     stage_closure,
     write_manifest,
 )
+from pipeline.task_runners import task_runner
 
 SWEEP_ID_ENV = "CORRACT_SWEEP_ID"
 SWEEP_POINT_ENV = "CORRACT_SWEEP_POINT"
 LOG_DIR = Path("results") / "sweep-logs"
 LOCK_RETRIES = 5  # `dvc exp run` starts that found DVC's repository lock held by another point
-
-
-# --------------------------------------------------------------------------- task runners
-def task_runner(spec: RunnerSpec) -> Any:
-    """The Prefect task runner of a `RunnerSpec`."""
-    if spec.kind == "threads":
-        from prefect.task_runners import ThreadPoolTaskRunner
-
-        return ThreadPoolTaskRunner(max_workers=spec.workers)
-    if spec.kind == "processes":
-        from prefect.task_runners import ProcessPoolTaskRunner
-
-        return ProcessPoolTaskRunner(max_workers=spec.workers)
-    if spec.kind == "dask":
-        try:
-            from prefect_dask import DaskTaskRunner
-        except ImportError:
-            raise ConfigError("runner dask needs prefect-dask: pip install prefect-dask") from None
-        if spec.address:
-            return DaskTaskRunner(address=spec.address)
-        return DaskTaskRunner(
-            cluster_class="distributed.LocalCluster",
-            cluster_kwargs={
-                "n_workers": spec.workers,
-                "threads_per_worker": 1,
-                "processes": True,
-                "host": "127.0.0.1",
-                "dashboard_address": None,
-            },
-        )
-    if spec.kind == "ray":
-        try:
-            from prefect_ray import RayTaskRunner
-        except ImportError:
-            raise ConfigError("runner ray needs prefect-ray: pip install prefect-ray") from None
-        return RayTaskRunner(address=spec.address) if spec.address else RayTaskRunner()
-    raise ConfigError(f"unknown runner {spec.kind!r}")
 
 
 # ------------------------------------------------------------------------ git, dvc, mlflow

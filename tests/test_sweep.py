@@ -11,8 +11,9 @@ import pandas as pd
 import pytest
 import yaml
 
+from corract.runner import RunnerSpec
 from corract.schema import ConfigError
-from corract.sweep import RunnerSpec, dvc_params, hydra_override, load_grid, point_metrics
+from corract.sweep import dvc_params, hydra_override, load_grid, point_metrics
 from corract.sweep_summary import runs_frame, sweep_summary, t975
 from pipeline.tracking import sweep_tags
 

@@ -19,8 +19,9 @@ from pathlib import Path
 
 import pytest
 
+from corract.runner import RunnerSpec
 from corract.schema import ConfigError
-from corract.sweep import RunnerSpec, dvc_params, load_grid
+from corract.sweep import dvc_params, load_grid
 from corract.sweep_summary import sweep_summary
 
 REPO = Path(__file__).resolve().parents[1]

@@ -144,7 +144,7 @@ def run_eval(
 
     runner_spec = None
     if runner != "local":
-        from corract.sweep import RunnerSpec
+        from corract.runner import RunnerSpec
 
         runner_spec = RunnerSpec(kind=runner, workers=workers, address=address)  # checks it
     elif address is not None:

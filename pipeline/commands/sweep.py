@@ -61,7 +61,8 @@ def run(
     import dataclasses
     import shlex
 
-    from corract.sweep import RunnerSpec, load_grid
+    from corract.runner import RunnerSpec
+    from corract.sweep import load_grid
     from pipeline import flows
 
     s = load_grid(grid, ".")
@@ -127,6 +128,7 @@ def serve(
 
     from corract.sweep import load_grid
     from pipeline import flows
+    from pipeline.task_runners import task_runner
 
     if not os.environ.get("PREFECT_API_URL"):
         raise ValueError(
@@ -134,7 +136,7 @@ def serve(
             "set PREFECT_API_URL=http://127.0.0.1:4200/api"
         )
     s = load_grid(grid, ".")
-    flows.sweep.with_options(task_runner=flows.task_runner(s.runner)).serve(
+    flows.sweep.with_options(task_runner=task_runner(s.runner)).serve(
         name=name or f"sweep-{s.name}",
         parameters={"grid": str(Path(s.source).resolve()), "project": str(Path.cwd())},
         cron=cron,

@@ -3,8 +3,8 @@ episodes fanned out as tasks, is pipeline/evaluate_flow.py).
 
 Sweep (`corract sweep GRID`): the grid file is validated first (`corract.sweep.load_grid`: a bad
 grid is an error before any server starts or anything runs). Each point is then one Prefect task
-running `dvc exp run --temp --allow-missing -n <name>-<key> -S profile=P -S key=value ...
-[targets]` (`point_command`) in the project, with the sweep's id and the point in the environment
+running `dvc exp run --temp -n <name>-<key> -S profile=P -S key=value ... [targets]`
+(`point_command`) in the project, with the sweep's id and the point in the environment
 (CORRACT_SWEEP_ID, CORRACT_SWEEP_POINT: the stages' MLflow runs tag themselves with
 `pipeline.tracking.sweep_tags`) and MLFLOW_TRACKING_URI set to the project's store (a `--temp`
 copy would otherwise track into itself). A point whose experiment exists on the current
@@ -136,11 +136,12 @@ def point_command(
 ) -> list[str]:
     """The `dvc exp run` command line of one point.
 
-    --allow-missing: a stage whose only change is a missing output (a --temp copy holds git's
-    files, not the data and models that dvc.lock names) is skipped, not rerun, so a point whose
-    params equal the workspace's (sweeps/seeds.yaml's train.seed null) is restored, not retrained.
+    No --allow-missing: DVC checks a stage's cached outputs out into the --temp copy and skips
+    the stage, so a point whose params equal the workspace's (sweeps/seeds.yaml's train.seed
+    null) is restored, not retrained; with --allow-missing a stage whose outputs are in no cache
+    (a fresh clone's record) was skipped too, and the next stage failed on the missing file.
     """
-    cmd = [*(dvc or dvc_command()), "exp", "run", "--temp", "--allow-missing"]
+    cmd = [*(dvc or dvc_command()), "exp", "run", "--temp"]
     return [*cmd, "-n", point.exp_name, *point.set_args(profile), *targets]
 
 
@@ -169,6 +170,7 @@ def run_point(
         "key": point.key,
         "exp_name": point.exp_name,
         "worker": f"{socket.gethostname()}:{os.getpid()}",
+        "baseline": base,  # HEAD when the point started: its experiment's base commit
     }
     if rev is not None:
         return {**outcome, "status": "skipped", "rev": rev, "seconds": 0.0}

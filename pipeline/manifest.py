@@ -118,17 +118,22 @@ def dvc_command() -> list[str]:
     return [sys.executable, "-m", "dvc"]
 
 
-def exp_metrics(project: str | os.PathLike, dvc: Sequence[str] | None = None) -> dict[str, Any]:
-    """{experiment name: {metrics file: its data}} of the baseline's experiments."""
+def exp_metrics(
+    project: str | os.PathLike, baseline: str, dvc: Sequence[str] | None = None
+) -> dict[str, Any]:
+    """{experiment name: {metrics file: its data}} of the experiments on the `baseline` commit
+    (the sweep's start, not HEAD: a commit made while a sweep runs must not hide its points)."""
     proc = subprocess.run(
-        [*(dvc or dvc_command()), "exp", "show", "--json"],
+        [*(dvc or dvc_command()), "exp", "show", "--json", "--rev", baseline],
         cwd=project,
         capture_output=True,
         text=True,
         check=False,
     )
     if proc.returncode != 0:
-        raise RuntimeError(f"dvc exp show --json in {project}: {proc.stderr.strip()[-2000:]}")
+        raise RuntimeError(
+            f"dvc exp show --json --rev {baseline} in {project}: {proc.stderr.strip()[-2000:]}"
+        )
     out: dict[str, Any] = {}
     for base in json.loads(proc.stdout or "[]"):
         for exp in base.get("experiments") or []:
@@ -153,14 +158,16 @@ def point_entry(
     dvc: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """A point's record in the manifest once it has ended: `outcome` (run_point's, or a failure)
-    with its overrides, baseline commit, fingerprint (none for a failure: it must run again) and
-    the metrics files its stages wrote (`corract.sweep.point_metrics`). A kept point's record
-    is the manifest's own."""
+    with its overrides, baseline commit (the point's own: a commit made while the sweep ran
+    moves HEAD, and a point started after it is based there; else the sweep's), fingerprint
+    (none for a failure: it must run again) and the metrics files its stages wrote
+    (`corract.sweep.point_metrics`). A kept point's record is the manifest's own."""
     if outcome["status"] == "kept":
         return outcome
+    baseline = outcome.get("baseline") or baseline
     metrics: dict[str, Any] = {}
     if outcome["status"] != "failed":
-        found = exp_metrics(project, dvc).get(point.exp_name) or {}
+        found = exp_metrics(project, baseline, dvc).get(point.exp_name) or {}
         metrics = point_metrics(found.get("metrics") or {}, point.overrides)
     failed = outcome["status"] == "failed"
     return {**outcome, "overrides": point.overrides, "baseline": baseline,

@@ -290,6 +290,60 @@ def test_a_point_at_the_pipelines_own_params_is_restored_not_rerun(tmp_path: Pat
     assert not (_mlflow_runs(project, agg["sweep_id"])["tags.kind"] == "toy").any()
 
 
+def test_a_fresh_clone_reruns_the_stages_no_cache_holds(tmp_path: Path) -> None:
+    """In a clone (git's files, no DVC cache) the point at the pipeline's own params cannot be
+    restored: the stage whose output no cache holds runs again and the stage downstream reads
+    its output. (With `dvc exp run --allow-missing` the first stage was skipped as unchanged and
+    the next failed on the missing file.)"""
+    import yaml
+
+    from pipeline.flows import run_sweep
+
+    project = make_project(tmp_path / "project", stage_params="[seed, data, train]")
+    _run([sys.executable, "-m", "dvc", "repro", "-q"], project)
+    _run(["git", "add", "-A"], project)
+    _run(["git", "commit", "-qm", "repro"], project)
+    clone = tmp_path / "clone"
+    _run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
+    for key, value in (("user.email", "test@example.com"), ("user.name", "test")):
+        _run(["git", "config", key, value], clone)
+    assert not (clone / "toy.model").exists() and not (clone / ".dvc" / "cache").exists()
+    profile = yaml.safe_load((clone / "params.yaml").read_text())["profile"]
+    grid = tmp_path / "base.yaml"
+    grid.write_text(f"name: base\nprofile: {profile}\ngrid:\n  train.seed: [null]\n")
+    result = run_sweep(grid, clone)
+    assert [p["status"] for p in result["points"]] == ["ran"]
+    toy = _mlflow_runs(clone, result["sweep_id"])
+    assert (toy["tags.kind"] == "toy").sum() == 1  # the first stage ran in the point
+    (point,) = result["points"]
+    assert point["metrics"]["judge.json"]["judged"] == point["metrics"]["metrics.json"]["score"]
+
+
+def test_a_commit_made_while_a_sweep_runs_keeps_its_points_metrics(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A point's metrics are read from the experiments of the sweep's baseline commit, not
+    HEAD's: a commit made while the sweep runs (a README edit) must not leave the manifest's
+    points without metrics."""
+    import pipeline.flows as flows
+
+    project = make_project(tmp_path / "project")
+    real = flows.run_point
+
+    def run_then_commit(point, *args, **kwargs):
+        out = real(point, *args, **kwargs)
+        (project / f"notes-{point.index}.md").write_text("written while the sweep ran\n")
+        _run(["git", "add", f"notes-{point.index}.md"], project)
+        _run(["git", "commit", "-qm", f"a commit during point {point.index}"], project)
+        return out
+
+    monkeypatch.setattr(flows, "run_point", run_then_commit)
+    result = flows.run_sweep(SMOKE, project, RunnerSpec("threads", workers=1))
+    assert [p["status"] for p in result["points"]] == ["ran", "ran"]
+    for p in result["points"]:
+        assert p["metrics"]["metrics.json"]["seed"] == p["overrides"]["seed"]
+
+
 def test_a_training_another_point_ran_is_restored_from_the_run_cache(tmp_path: Path) -> None:
     """A point whose first stage (as train) has the params of a point that ran before, in
     another sweep, restores it from DVC's run cache and runs only what differs downstream (as

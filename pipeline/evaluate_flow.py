@@ -13,7 +13,7 @@ from prefect.cache_policies import NO_CACHE
 
 from corract.runner import RunnerSpec
 from corract.schema import ConfigError
-from pipeline.task_runners import task_runner
+from pipeline.task_runners import run_flow
 
 
 def episode_shards(spec: Any, size: int) -> list[tuple[int, Any]]:
@@ -73,4 +73,4 @@ def evaluate_with_prefect(spec: Any, runner: RunnerSpec, shard_size: int = 1) ->
     only with workers 1."""
     if runner.kind == "threads" and runner.workers > 1:
         raise ConfigError("evaluation episodes need process isolation: runner processes or dask")
-    return evaluate_episodes.with_options(task_runner=task_runner(runner))(spec, shard_size)
+    return run_flow(evaluate_episodes, runner, spec, shard_size)

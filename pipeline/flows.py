@@ -72,7 +72,7 @@ from pipeline.manifest import (  # noqa: F401  (MANIFEST_DIR, manifest_path: thi
     stage_closure,
     write_manifest,
 )
-from pipeline.task_runners import task_runner
+from pipeline.task_runners import run_flow
 
 SWEEP_ID_ENV = "CORRACT_SWEEP_ID"
 SWEEP_POINT_ENV = "CORRACT_SWEEP_POINT"
@@ -365,8 +365,10 @@ def run_sweep(
     file's). A bad grid raises ConfigError before Prefect starts anything."""
     s = load_grid(grid, project)
     spec = runner or s.runner
-    flow_ = sweep.with_options(task_runner=task_runner(spec), flow_run_name=f"sweep-{s.sweep_id}")
-    return flow_(
+    return run_flow(
+        sweep,
+        spec,
+        name=f"sweep-{s.sweep_id}",
         grid=str(Path(s.source).resolve()),
         project=str(Path(project).resolve()),
         check_points=False,  # just done

@@ -14,6 +14,10 @@ from typing import Any
 from corract.runner import RunnerSpec
 from corract.schema import ConfigError
 
+# Seconds Prefect's temporary server gets to start. Prefect's own 20 s ran out in a fresh clone
+# (a new database, a cold disk: stop 43's first `corract sweep`); a later start took 22 s.
+SERVER_STARTUP_S = 120
+
 
 def task_runner(spec: RunnerSpec) -> Any:
     """The Prefect task runner of a `RunnerSpec`."""
@@ -49,3 +53,22 @@ def task_runner(spec: RunnerSpec) -> Any:
             raise ConfigError("runner ray needs prefect-ray: pip install prefect-ray") from None
         return RayTaskRunner(address=spec.address) if spec.address else RayTaskRunner()
     raise ConfigError(f"unknown runner {spec.kind!r}")
+
+
+def run_flow(
+    flow_: Any, spec: RunnerSpec, *args: Any, name: str | None = None, **kwargs: Any
+) -> Any:
+    """Call the Prefect flow `flow_(*args, **kwargs)` with `spec`'s task runner (and run name).
+
+    Without PREFECT_API_URL Prefect starts a temporary server for the run, which gets
+    SERVER_STARTUP_S to answer; a value the user set (PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_
+    SECONDS, or a Prefect profile) wins: the setting is a default, not an override.
+    """
+    from prefect.settings import PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS as STARTUP
+    from prefect.settings import temporary_settings
+
+    options: dict[str, Any] = {"task_runner": task_runner(spec)}
+    if name:
+        options["flow_run_name"] = name
+    with temporary_settings(set_defaults={STARTUP: SERVER_STARTUP_S}):
+        return flow_.with_options(**options)(*args, **kwargs)

@@ -12,7 +12,6 @@ and logs an MLflow run with `pipeline.tracking.sweep_tags()`.
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -23,72 +22,9 @@ from corract.runner import RunnerSpec
 from corract.schema import ConfigError
 from corract.sweep import dvc_params, load_grid
 from corract.sweep_summary import sweep_summary
+from tests.sweep_project import REPO, TOY, make_project, mlflow_runs, run
 
-REPO = Path(__file__).resolve().parents[1]
 SMOKE = REPO / "sweeps" / "smoke.yaml"
-
-TOY = """\
-import json, os
-import yaml
-p = yaml.safe_load(open("params.yaml"))
-score = p["seed"] * 10 + p["data"]["pair_gap"] + p["data"]["chunk_size"] / 100
-metrics = {"policy": "toy", "scenario": "flat", "score": score, "seed": p["seed"],
-           "omp_threads": int(os.environ.get("OMP_NUM_THREADS", "0"))}
-json.dump(metrics, open("metrics.json", "w"))
-open("toy.model", "w").write(repr(score))  # as train's policy file: cached, read downstream
-os.makedirs("toy.lightning", exist_ok=True)  # as train's last.ckpt: beside the outputs, no output
-open("toy.lightning/last.ckpt", "w").write(repr(score))
-import mlflow
-from pipeline.tracking import sweep_tags
-mlflow.set_experiment("corract")
-with mlflow.start_run(run_name="toy"):
-    mlflow.set_tags({"kind": "toy", **sweep_tags()})
-    mlflow.log_metric("score", score)
-"""
-JUDGE = """\
-import json
-json.dump({"judged": float(open("toy.model").read())}, open("judge.json", "w"))
-"""
-
-
-def _run(cmd: list[str], cwd: Path) -> None:
-    subprocess.run(cmd, cwd=cwd, check=True, capture_output=True, text=True)
-
-
-def make_project(root: Path, stage_params: str = "[seed, data]") -> Path:
-    """git + dvc init, the repository's params, one stage (toy.py) reading `stage_params`,
-    committed."""
-    root.mkdir(parents=True)
-    _run(["git", "init", "-q"], root)
-    _run(["git", "config", "user.email", "test@example.com"], root)
-    _run(["git", "config", "user.name", "test"], root)
-    _run([sys.executable, "-m", "dvc", "init", "-q"], root)
-    from corract.sweep import hydra_config
-
-    shutil.copyfile(REPO / "params.yaml", root / "params.yaml")
-    if hydra_config(REPO) is not None:
-        shutil.copytree(REPO / "conf", root / "conf")
-        _run([sys.executable, "-m", "dvc", "config", "hydra.enabled", "true"], root)
-    (root / "toy.py").write_text(TOY)
-    (root / "judge.py").write_text(JUDGE)
-    (root / "dvc.yaml").write_text(
-        "stages:\n  toy:\n"
-        f"    cmd: {sys.executable} toy.py\n"
-        f"    deps: [toy.py]\n    params: {stage_params}\n"
-        "    outs: [toy.model]\n"
-        "    metrics: [metrics.json: {cache: false}]\n"
-        # as evaluate: reads the cached output of the stage before
-        "  judge:\n"
-        f"    cmd: {sys.executable} judge.py\n"
-        "    deps: [judge.py, toy.model]\n    params: [inference]\n"
-        "    metrics: [judge.json: {cache: false}]\n"
-    )
-    (root / ".gitignore").write_text(
-        "/mlflow.db\n/mlartifacts/\n/results/sweeps/\n/results/sweep-logs/\n/toy.lightning\n"
-    )
-    _run(["git", "add", "-A"], root)
-    _run(["git", "commit", "-qm", "tiny project"], root)
-    return root
 
 
 def _reattach_stream_handlers() -> None:
@@ -144,17 +80,6 @@ def harness(tmp_path_factory: pytest.TempPathFactory):
     mp.undo()
 
 
-def _mlflow_runs(project: Path, sweep_id: str):
-    import mlflow
-
-    from pipeline.flows import project_tracking_uri
-
-    mlflow.set_tracking_uri(project_tracking_uri(project))
-    return mlflow.search_runs(
-        experiment_names=["corract"], filter_string=f"tags.`corract.sweep_id` = '{sweep_id}'"
-    )
-
-
 def _scores(result: dict) -> dict[str, float]:
     return {p["exp_name"]: p["metrics"]["metrics.json"]["score"] for p in result["points"]}
 
@@ -191,7 +116,7 @@ def test_smoke_grid_runs_end_to_end(local: tuple[Path, dict]) -> None:
     assert manifest_path(project, s.sweep_id).is_file()
     # MLflow: the stage's runs carry the sweep's tags (from the environment); one sweep-point run
     # per point with the overrides as params
-    runs = _mlflow_runs(project, s.sweep_id)
+    runs = mlflow_runs(project, s.sweep_id)
     toy = runs[runs["tags.kind"] == "toy"]
     assert sorted(toy["tags.corract.sweep.seed"]) == ["0", "1"]
     assert set(toy["tags.corract.sweep_point"]) == {p.key for p in s.points}
@@ -216,7 +141,7 @@ def test_rerun_skips_points_already_run(local: tuple[Path, dict]) -> None:
     again = run_sweep(SMOKE, project)
     assert [p["status"] for p in again["points"]] == ["skipped", "skipped"]
     assert _scores(again) == _scores(first)
-    runs = _mlflow_runs(project, first["sweep_id"])
+    runs = mlflow_runs(project, first["sweep_id"])
     assert (runs["tags.kind"] == "toy").sum() == 2  # no stage ran again
     assert (runs["tags.kind"] == "sweep-point").sum() == 2  # no second sweep-point run
 
@@ -236,20 +161,20 @@ def test_a_manifests_points_are_kept_across_commits_and_clones(
     first = run_sweep(SMOKE, project)
     assert [p["status"] for p in first["points"]] == ["ran", "ran"]
     manifest = manifest_path(project, first["sweep_id"]).relative_to(project)
-    _run(["git", "add", "-f", str(manifest)], project)
-    _run(["git", "commit", "-qm", "the sweep's results"], project)  # a new baseline
+    run(["git", "add", "-f", str(manifest)], project)
+    run(["git", "commit", "-qm", "the sweep's results"], project)  # a new baseline
     clone = tmp_path / "clone"
-    _run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
+    run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
     for key, value in (("user.email", "test@example.com"), ("user.name", "test")):
-        _run(["git", "config", key, value], clone)
+        run(["git", "config", key, value], clone)
     again = run_sweep(SMOKE, clone)
     assert [p["status"] for p in again["points"]] == ["kept", "kept"]
     assert _scores(again) == _scores(first)
-    runs = _mlflow_runs(clone, first["sweep_id"])
+    runs = mlflow_runs(clone, first["sweep_id"])
     assert not (runs["tags.kind"] == "toy").any()  # no stage ran in the clone
     assert (runs["tags.kind"] == "sweep-point").sum() == 2  # its own store has the points
     (clone / "toy.py").write_text(TOY.replace("/ 100", "/ 1000"))
-    _run(["git", "commit", "-qam", "the stage changed"], clone)
+    run(["git", "commit", "-qam", "the stage changed"], clone)
     changed = run_sweep(SMOKE, clone)
     assert [p["status"] for p in changed["points"]] == ["ran", "ran"]
     assert _scores(changed) != _scores(first)
@@ -266,15 +191,15 @@ def test_a_point_at_the_pipelines_own_params_is_restored_not_rerun(tmp_path: Pat
     from pipeline.flows import run_sweep
 
     project = make_project(tmp_path / "project", stage_params="[seed, data, train]")
-    _run([sys.executable, "-m", "dvc", "repro", "-q"], project)  # the pipeline's own study
-    _run(["git", "add", "-A"], project)
-    _run(["git", "commit", "-qm", "repro"], project)
+    run([sys.executable, "-m", "dvc", "repro", "-q"], project)  # the pipeline's own study
+    run(["git", "add", "-A"], project)
+    run(["git", "commit", "-qm", "repro"], project)
     profile = yaml.safe_load((project / "params.yaml").read_text())["profile"]
     grid = tmp_path / "seeds.yaml"
     grid.write_text(f"name: base\nprofile: {profile}\ngrid:\n  train.seed: [null, 1]\n")
     result = run_sweep(grid, project)
     assert [p["status"] for p in result["points"]] == ["ran", "ran"]
-    toy = _mlflow_runs(project, result["sweep_id"])
+    toy = mlflow_runs(project, result["sweep_id"])
     toy = toy[toy["tags.kind"] == "toy"]
     assert list(toy["tags.corract.sweep.train.seed"]) == ["1"]  # only the new seed's stage ran
     workspace = json.loads((project / "metrics.json").read_text())["score"]
@@ -287,7 +212,7 @@ def test_a_point_at_the_pipelines_own_params_is_restored_not_rerun(tmp_path: Pat
     grid.write_text(f"name: agg\nprofile: {profile}\ngrid:\n  inference.agg_k: [0.02]\n")
     agg = run_sweep(grid, project)
     assert [p["metrics"]["judge.json"]["judged"] for p in agg["points"]] == [workspace]
-    assert not (_mlflow_runs(project, agg["sweep_id"])["tags.kind"] == "toy").any()
+    assert not (mlflow_runs(project, agg["sweep_id"])["tags.kind"] == "toy").any()
 
 
 def test_a_fresh_clone_reruns_the_stages_no_cache_holds(tmp_path: Path) -> None:
@@ -300,20 +225,20 @@ def test_a_fresh_clone_reruns_the_stages_no_cache_holds(tmp_path: Path) -> None:
     from pipeline.flows import run_sweep
 
     project = make_project(tmp_path / "project", stage_params="[seed, data, train]")
-    _run([sys.executable, "-m", "dvc", "repro", "-q"], project)
-    _run(["git", "add", "-A"], project)
-    _run(["git", "commit", "-qm", "repro"], project)
+    run([sys.executable, "-m", "dvc", "repro", "-q"], project)
+    run(["git", "add", "-A"], project)
+    run(["git", "commit", "-qm", "repro"], project)
     clone = tmp_path / "clone"
-    _run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
+    run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
     for key, value in (("user.email", "test@example.com"), ("user.name", "test")):
-        _run(["git", "config", key, value], clone)
+        run(["git", "config", key, value], clone)
     assert not (clone / "toy.model").exists() and not (clone / ".dvc" / "cache").exists()
     profile = yaml.safe_load((clone / "params.yaml").read_text())["profile"]
     grid = tmp_path / "base.yaml"
     grid.write_text(f"name: base\nprofile: {profile}\ngrid:\n  train.seed: [null]\n")
     result = run_sweep(grid, clone)
     assert [p["status"] for p in result["points"]] == ["ran"]
-    toy = _mlflow_runs(clone, result["sweep_id"])
+    toy = mlflow_runs(clone, result["sweep_id"])
     assert (toy["tags.kind"] == "toy").sum() == 1  # the first stage ran in the point
     (point,) = result["points"]
     assert point["metrics"]["judge.json"]["judged"] == point["metrics"]["metrics.json"]["score"]
@@ -333,8 +258,8 @@ def test_a_commit_made_while_a_sweep_runs_keeps_its_points_metrics(
     def run_then_commit(point, *args, **kwargs):
         out = real(point, *args, **kwargs)
         (project / f"notes-{point.index}.md").write_text("written while the sweep ran\n")
-        _run(["git", "add", f"notes-{point.index}.md"], project)
-        _run(["git", "commit", "-qm", f"a commit during point {point.index}"], project)
+        run(["git", "add", f"notes-{point.index}.md"], project)
+        run(["git", "commit", "-qm", f"a commit during point {point.index}"], project)
         return out
 
     monkeypatch.setattr(flows, "run_point", run_then_commit)
@@ -359,7 +284,7 @@ def test_a_training_another_point_ran_is_restored_from_the_run_cache(tmp_path: P
     )
     again = run_sweep(grid, project)
     assert [p["status"] for p in again["points"]] == ["ran"]
-    assert not (_mlflow_runs(project, again["sweep_id"])["tags.kind"] == "toy").any()
+    assert not (mlflow_runs(project, again["sweep_id"])["tags.kind"] == "toy").any()
     seed1 = next(p for p in first["points"] if p["overrides"]["seed"] == 1)
     assert _scores(again) == {again["points"][0]["exp_name"]: _scores(first)[seed1["exp_name"]]}
     assert (
